@@ -7,6 +7,7 @@ import pytest
 
 from flipper_control.gait.machine import (
     GaitMachine,
+    MAX_STOP_DELAY_S,
     PHASE_GLIDE,
     PHASE_HOLD,
     PHASE_IDLE,
@@ -80,7 +81,7 @@ def test_stop_in_push_finishes_the_push_then_parks():
     machine = GaitMachine()
     machine.set_gait(SWIM, 0.0)
     machine.step(0.05)
-    machine.request_stop()
+    machine.request_stop(0.05)
     assert machine.step(0.1).phase == PHASE_PUSH
     parked = machine.step(0.25)
     assert parked.phase == PHASE_IDLE
@@ -109,7 +110,7 @@ def test_hold_holds_and_stop_parks():
     machine.set_gait(SWIM.with_values(mode=MODE_HOLD, swing_amplitude=0.3), 0.0)
     output = machine.step(5.0)
     assert output.phase == PHASE_HOLD and output.right.spread == 2.5 and output.left.swing == 0.3
-    machine.request_stop()
+    machine.request_stop(5.0)
     assert machine.step(5.1).phase == PHASE_IDLE
 
 
@@ -152,10 +153,43 @@ def test_bad_preset_file_names_file_preset_and_field(tmp_path):
     ({'recover_velocity': 0.0}, 'recover_velocity must be > 0'),
     ({'glide_duration': -1.0}, 'glide_duration'),
     ({'mode': 7}, 'mode 7'),
+    ({'swing_amplitude': 1e-12, 'glide_duration': 0.0}, 'push phase would last 2.5e-13 s'),
+    ({'push_velocity': 1e-9}, 'push phase would last 8e.08 s'),
+    ({'glide_duration': 1e9}, 'glide_duration must be within'),
 ])
 def test_bad_gaits_are_rejected_with_a_reason(change, message):
     with pytest.raises(GaitError, match=message):
         apply_limits(SWIM.with_values(**change), LIMITS)
+
+
+def test_a_crawling_servo_limit_is_rejected_not_obeyed_for_hours():
+    with pytest.raises(GaitError, match='after the servo limits: the push phase would last'):
+        apply_limits(SWIM, GaitLimits(max_swing_velocity=1e-12, max_swing_amplitude=1.6))
+
+
+def test_hold_ignores_unused_rates_even_zero():
+    machine = GaitMachine()
+    hold = SWIM.with_values(mode=MODE_HOLD, push_velocity=0.0, swing_amplitude=0.2)
+    machine.set_gait(apply_limits(hold, LIMITS)[0], 0.0)
+    output = machine.step(1.0)
+    assert output.phase == PHASE_HOLD and output.phase_duration == 0.0
+
+
+def test_stop_during_a_long_push_parks_within_the_bounded_delay():
+    machine = GaitMachine()
+    machine.set_gait(SWIM.with_values(push_velocity=0.04), 0.0)   # a 20 s push
+    machine.step(1.0)
+    machine.request_stop(1.0)
+    assert machine.step(1.0 + MAX_STOP_DELAY_S - 0.01).phase == PHASE_PUSH
+    assert machine.step(1.0 + MAX_STOP_DELAY_S).phase == PHASE_IDLE
+
+
+def test_a_clock_jump_of_days_resynchronises_instead_of_replaying_every_stroke():
+    machine = GaitMachine()
+    machine.set_gait(SWIM, 0.0)
+    output = machine.step(86400.0 * 30)
+    assert output.phase in (PHASE_PUSH, PHASE_GLIDE, PHASE_RECOVER)
+    assert machine.step(86400.0 * 30 + 1.0).stroke > output.stroke
 
 
 def test_velocities_beyond_the_servo_are_clipped_and_the_limit_named():

@@ -13,7 +13,7 @@ from ros_helpers import NodeProcess, spin_until, spin_until_future, wait_for_ser
 from sensor_msgs.msg import JointState
 
 from flipper_interfaces_msgs.action import Swim
-from flipper_interfaces_msgs.msg import FlipperEstimate, GaitParams, GaitState
+from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate, GaitParams, GaitState
 from flipper_interfaces_msgs.srv import SetGait
 
 pytestmark = [pytest.mark.system, pytest.mark.timeout(120)]
@@ -214,6 +214,12 @@ def test_a_nominal_run_has_no_watchdog_trip(swimmer):
     (GaitParams(mode=GaitParams.MODE_SWIM, preset='no_such'), 'unknown preset'),
     (GaitParams(mode=GaitParams.MODE_SWIM, left_spread=float('nan'), right_spread=1.0,
                 swing_amplitude=0.8, push_velocity=5.0, recover_velocity=2.0), 'must be finite'),
+    (GaitParams(mode=GaitParams.MODE_SWIM, left_spread=1.0, right_spread=1.0,
+                swing_amplitude=1e-12, push_velocity=5.0, recover_velocity=2.0),
+     'push phase would last'),
+    (GaitParams(mode=GaitParams.MODE_SWIM, left_spread=1.0, right_spread=1.0,
+                swing_amplitude=0.8, push_velocity=1e-9, recover_velocity=2.0),
+     'push phase would last'),
 ])
 def test_bad_set_gait_is_rejected_and_changes_nothing(swimmer, params, reason):
     before = swimmer.states[-1].params
@@ -221,6 +227,36 @@ def test_bad_set_gait_is_rejected_and_changes_nothing(swimmer, params, reason):
     assert not response.success and reason in response.message
     swimmer.wait(0.3)
     assert swimmer.states[-1].params == before and swimmer.states[-1].phase == 0
+
+
+def test_hold_with_zero_rates_holds_and_the_gait_keeps_running(swimmer):
+    response = swimmer.call(GaitParams(mode=GaitParams.MODE_HOLD, left_spread=0.5,
+                                       right_spread=0.5, swing_amplitude=0.1))
+    assert response.success, response.message
+    count = len(swimmer.states)
+    spin_until(swimmer.node, lambda: len(swimmer.states) > count + 5, 5.0, 'gait_state goes on')
+    assert swimmer.states[-1].phase == FlipperCommand.PHASE_HOLD
+    swimmer.call(GaitParams(mode=GaitParams.MODE_STOP))
+
+
+def test_a_swim_goal_is_validated_as_a_swim_before_acceptance(swimmer):
+    goal = Swim.Goal(params=GaitParams(mode=GaitParams.MODE_HOLD, left_spread=1.0,
+                                       right_spread=1.0, swing_amplitude=0.8), strokes=1)
+    handle = spin_until_future(swimmer.node, swimmer.swim.send_goal_async(goal), 10.0, 'goal')
+    assert not handle.accepted
+
+
+def test_a_command_with_an_unknown_phase_is_counted(swimmer):
+    publisher = swimmer.node.create_publisher(FlipperCommand, 'flipper/command', 10)
+    spin_until(swimmer.node, lambda: publisher.get_subscription_count() > 0, 10.0, 'driver')
+    swimmer.diagnostics.clear()
+    spin_until(swimmer.node, lambda: 'unknown_phase_commands' in swimmer.diagnostics, 5.0, 'diag')
+    before = int(swimmer.diagnostics['unknown_phase_commands'])
+    for phase in (77, 255):
+        publisher.publish(FlipperCommand(phase=phase))
+    spin_until(swimmer.node, lambda: int(swimmer.diagnostics.get(
+        'unknown_phase_commands', 0)) >= before + 2, 5.0, 'two unknown phases counted')
+    swimmer.node.destroy_publisher(publisher)
 
 
 def test_bad_parameter_change_is_rejected(swimmer):
@@ -261,6 +297,12 @@ def test_flipperctl_set_gait_in_degrees_and_rejections(swimmer):
     bad = _ctl('set-gait', '--left-deg', '200')
     assert bad.returncode == 1 and 'rejected' in bad.stdout and 'outside [0, pi]' in bad.stdout
     assert _ctl('stop').returncode == 0
+
+
+@pytest.mark.parametrize('strokes', ['4294967296', '-1', 'many'])
+def test_flipperctl_rejects_a_stroke_count_the_goal_cannot_hold(strokes):
+    result = _ctl('swim', strokes)
+    assert result.returncode == 2 and 'argument strokes' in result.stderr, result.stderr
 
 
 def test_flipperctl_estop_and_reset(swimmer):

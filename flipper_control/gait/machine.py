@@ -3,7 +3,8 @@
 PUSH: spread opens at once to the push spread, the swing runs from -A/2 to +A/2 at
 push_velocity. GLIDE: the swing holds, the spread closes at once to closed_spread.
 RECOVER: spread stays closed, the swing returns to -A/2 at recover_velocity. Then the next
-stroke. A stop finishes a PUSH first (the safe point), then parks: spread 0, swing 0.
+stroke. A stop finishes a PUSH first (the safe point), then parks: spread 0, swing 0; a
+push with more than MAX_STOP_DELAY_S left is cut short, so a stop always ends within it.
 """
 
 from dataclasses import dataclass
@@ -33,6 +34,9 @@ class GaitOutput:
 
 
 PARKED = SideCommand(0.0, 0.0, 0.0)
+MAX_STOP_DELAY_S = 1.0
+# Phases replayed in one step after a clock jump; beyond, the machine resynchronises to now.
+MAX_CATCH_UP_PHASES = 30
 
 
 class GaitMachine:
@@ -46,7 +50,7 @@ class GaitMachine:
         self.strokes_target = 0          # 0 = until stopped
         self._pending: Gait | None = None
         self._phase_start = 0.0
-        self._stop_requested = False
+        self._stop_deadline: float | None = None
         self._changed = True
 
     @property
@@ -56,10 +60,10 @@ class GaitMachine:
     def set_gait(self, gait: Gait, now: float, strokes: int = 0) -> None:
         """Apply a validated gait: SWIM starts (or changes at the next stroke), STOP parks."""
         if gait.mode == MODE_STOP:
-            self.request_stop()
+            self.request_stop(now)
             self.gait = gait if not self.swimming else self.gait
             return
-        self._stop_requested = False
+        self._stop_deadline = None
         self.strokes_target = strokes
         if gait.mode == MODE_HOLD:
             self.gait = gait
@@ -71,27 +75,32 @@ class GaitMachine:
             self.gait, self.stroke, self.strokes_done = gait, 1, 0
             self._enter(PHASE_PUSH, now)
 
-    def request_stop(self) -> None:
-        self._stop_requested = True
+    def request_stop(self, now: float) -> None:
+        """Park at the end of the current push (at most MAX_STOP_DELAY_S away) or at once."""
         if self.phase == PHASE_HOLD:
             self._park()
+        elif self.swimming and self._stop_deadline is None:
+            self._stop_deadline = now + MAX_STOP_DELAY_S
 
     def _enter(self, phase: int, now: float) -> None:
         self.phase, self._phase_start, self._changed = phase, now, True
 
     def _park(self) -> None:
-        self.phase, self._changed, self._stop_requested = PHASE_IDLE, True, False
+        self.phase, self._changed, self._stop_deadline = PHASE_IDLE, True, None
 
     def _duration(self) -> float:
-        push, glide, recover = self.gait.durations
-        return {PHASE_PUSH: push, PHASE_GLIDE: glide, PHASE_RECOVER: recover}.get(self.phase, 0.0)
+        if not self.swimming:    # a HOLD gait's rates are unused and may be 0
+            return 0.0
+        return self.gait.durations[self.phase - PHASE_PUSH]
 
     def _advance(self, now: float) -> None:
         """Leave phases whose time is up (several, if the clock jumped)."""
-        while self.swimming and now - self._phase_start >= self._duration():
+        for _ in range(MAX_CATCH_UP_PHASES):
+            if not self.swimming or now - self._phase_start < self._duration():
+                break
             end = self._phase_start + self._duration()
             if self.phase == PHASE_PUSH:
-                if self._stop_requested:
+                if self._stop_deadline is not None:
                     self._park()
                     return
                 self._enter(PHASE_GLIDE, end)
@@ -99,7 +108,10 @@ class GaitMachine:
                 self._enter(PHASE_RECOVER, end)
             else:
                 self._finish_stroke(end)
-        if self._stop_requested and self.phase in (PHASE_GLIDE, PHASE_RECOVER):
+        else:
+            self._phase_start = now
+        if self._stop_deadline is not None and (self.phase in (PHASE_GLIDE, PHASE_RECOVER)
+                                                or now >= self._stop_deadline):
             self._park()
 
     def _finish_stroke(self, end: float) -> None:

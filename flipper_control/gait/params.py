@@ -10,7 +10,10 @@ MODE_STOP, MODE_SWIM, MODE_HOLD = 0, 1, 2   # GaitParams.MODE_*
 FIELDS = ('left_spread', 'right_spread', 'closed_spread', 'swing_amplitude', 'push_velocity',
           'recover_velocity', 'glide_duration')
 ANGLE_FIELDS = ('left_spread', 'right_spread', 'closed_spread', 'swing_amplitude')
-MAX_GLIDE_S = 30.0
+# Phase bounds: shorter than a control tick cannot be commanded (and a tiny one would never
+# advance the clock); longer would leave the flipper spread open for minutes.
+MIN_SWING_PHASE_S = 0.01
+MAX_PHASE_S = 30.0
 
 
 class GaitError(ValueError):
@@ -118,8 +121,19 @@ def check_ranges(gait: Gait, where: str = 'gait') -> None:
             raise GaitError(f'{where}: {name} must be > 0 rad/s')
     if not 0.0 < gait.swing_amplitude <= 2 * math.pi:
         raise GaitError(f'{where}: swing_amplitude must be in (0, 2 pi] rad')
-    if not 0.0 <= gait.glide_duration <= MAX_GLIDE_S:
-        raise GaitError(f'{where}: glide_duration must be within [0, {MAX_GLIDE_S:g}] s')
+    if not 0.0 <= gait.glide_duration <= MAX_PHASE_S:
+        raise GaitError(f'{where}: glide_duration must be within [0, {MAX_PHASE_S:g}] s')
+    _check_swing_phases(gait, where)
+
+
+def _check_swing_phases(gait: Gait, where: str) -> None:
+    push, _, recover = gait.durations
+    for phase, seconds, rate in (('push', push, 'push_velocity'),
+                                 ('recover', recover, 'recover_velocity')):
+        if not MIN_SWING_PHASE_S <= seconds <= MAX_PHASE_S:
+            raise GaitError(
+                f'{where}: the {phase} phase would last {seconds:.3g} s (swing_amplitude / '
+                f'{rate}); it must be within [{MIN_SWING_PHASE_S:g}, {MAX_PHASE_S:g}] s')
 
 
 def apply_limits(gait: Gait, limits: GaitLimits) -> tuple[Gait, list[str]]:
@@ -137,7 +151,9 @@ def apply_limits(gait: Gait, limits: GaitLimits) -> tuple[Gait, list[str]]:
         values['swing_amplitude'] = limits.max_swing_amplitude
         notes.append(f'swing_amplitude {gait.swing_amplitude:.3g} rad clipped to the calibrated '
                      f'swing travel {limits.max_swing_amplitude:.3g} rad')
-    return gait.with_values(**values), notes
+    limited = gait.with_values(**values)
+    _check_swing_phases(limited, 'gait after the servo limits')
+    return limited, notes
 
 
 def resolve(gait: Gait, presets: dict[str, Gait]) -> Gait:

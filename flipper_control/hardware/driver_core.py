@@ -81,6 +81,7 @@ class DriverCounters:
     clamps: int = 0
     rejected_commands: int = 0
     stale_commands: int = 0
+    unknown_phase_commands: int = 0   # applied; the phase is a label the driver does not use
     ignored_commands: int = 0
     coalesced_commands: int = 0
     watchdog_trips: int = 0

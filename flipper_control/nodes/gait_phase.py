@@ -115,7 +115,7 @@ class GaitPhase(Node):
     def _apply(self, gait: Gait, strokes: int = 0) -> Gait:
         """Resolve, validate, limit and hand a gait to the machine; raise GaitError if bad."""
         if gait.mode == MODE_STOP and not gait.preset:   # a stop needs no valid swim fields
-            self.machine.request_stop()
+            self.machine.request_stop(self.now())
             return self.machine.gait.with_values(mode=MODE_STOP)
         applied = self._limited(resolve(gait, self.presets))
         if applied.mode != MODE_STOP:
@@ -149,7 +149,7 @@ class GaitPhase(Node):
         return response
 
     def _on_stop(self, request, response: Trigger.Response) -> Trigger.Response:
-        self.machine.request_stop()
+        self.machine.request_stop(self.now())
         response.success, response.message = True, 'stopping at the next safe point, then parking'
         return response
 
@@ -175,9 +175,14 @@ class GaitPhase(Node):
             self._apply(self.requested, self.machine.strokes_target)
 
     # Swim action: the coroutine waits on a future the control timer completes.
+    @staticmethod
+    def _goal_gait(goal: Swim.Goal) -> Gait:
+        """Return the gait of a Swim goal: always a swim, whatever mode its params carry."""
+        return gait_from_msg(goal.params).with_values(mode=MODE_SWIM)
+
     def _on_goal(self, goal_request: Swim.Goal) -> GoalResponse:
         try:
-            self._limited(resolve(gait_from_msg(goal_request.params), self.presets))
+            self._limited(resolve(self._goal_gait(goal_request), self.presets))
         except GaitError as error:
             self.get_logger().warn(f'swim goal rejected: {error}')
             return GoalResponse.REJECT
@@ -186,11 +191,17 @@ class GaitPhase(Node):
     async def _execute_swim(self, goal_handle) -> Swim.Result:
         self.active_goal = goal_handle   # a newer goal preempts this one
         goal = goal_handle.request
-        gait = self._apply(gait_from_msg(goal.params).with_values(mode=MODE_SWIM), goal.strokes)
+        result = Swim.Result()
+        try:
+            gait = self._apply(self._goal_gait(goal), goal.strokes)
+        except GaitError as error:   # validated on acceptance; the config may have changed since
+            self.active_goal = None
+            result.message = f'rejected: {error}'
+            goal_handle.abort()
+            return result
         prediction = self._predictor.submit(predict_swim, self.geometry, _stroke_params(gait),
                                             PREDICTION_STROKES)
         cancelling = False
-        result = Swim.Result()
         while True:
             self._wakeup = Future() if self._wakeup.done() else self._wakeup
             await self._wakeup
@@ -204,7 +215,7 @@ class GaitPhase(Node):
                 return result
             if goal_handle.is_cancel_requested and not cancelling:
                 cancelling = True
-                self.machine.request_stop()
+                self.machine.request_stop(self.now())
             goal_handle.publish_feedback(Swim.Feedback(
                 stroke=self.machine.stroke, phase=self.machine.phase,
                 predicted_distance=result.predicted_distance))

@@ -40,6 +40,8 @@ AUTOSTART_RETRY_S = 1.0
 LOG_THROTTLE_S = 2.0
 FIRST_REPLY_TIMEOUT_S = 1.0   # on_activate: the device must answer within this
 IO_STOP_MARGIN_S = 0.5
+KNOWN_PHASES = frozenset(value for name, value in vars(FlipperCommand).items()
+                         if name.startswith('PHASE_'))
 RUNTIME_FLOATS = ('command_timeout_s', 'estop_lock_timeout_s')
 
 
@@ -229,6 +231,12 @@ class ServoDriver(LifecycleNode):
                   message.right.spread_angle, message.right.swing_angle)
         with self.lock:
             outcome, clamped = self.core.command(values, time.monotonic(), age)
+            unknown_phase = message.phase not in KNOWN_PHASES
+            self.core.counters.unknown_phase_commands += unknown_phase
+        if unknown_phase:
+            self.get_logger().warn(f'flipper/command with unknown phase {message.phase} (counted '
+                                   'in diagnostics); a publisher of another interface version?',
+                                   throttle_duration_sec=LOG_THROTTLE_S)
         if outcome == CommandOutcome.ACCEPTED:
             self.io.wake()
             if clamped:

@@ -92,6 +92,20 @@ def _set_gait(ctl: Ctl, args) -> int:
     return 0 if response.success else 1
 
 
+UINT32_MAX = 2**32 - 1   # Swim.Goal.strokes
+
+
+def _stroke_count(text: str) -> int:
+    """Parse a stroke count the Swim goal's uint32 holds (0 = until stopped)."""
+    try:
+        count = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a whole number') from None
+    if not 0 <= count <= UINT32_MAX:
+        raise argparse.ArgumentTypeError(f'{count} is outside 0..{UINT32_MAX}')
+    return count
+
+
 def _swim(ctl: Ctl, args) -> int:
     client = ActionClient(ctl.node, Swim, 'flipper/swim')
     if not client.wait_for_server(timeout_sec=ctl.timeout):
@@ -175,7 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
     _gait_flags(gait := sub.add_parser('set-gait', help='replace the gait'))
     gait.set_defaults(run=_set_gait)
     swim = sub.add_parser('swim', help='swim N strokes (0 = until Ctrl-C) with progress')
-    swim.add_argument('strokes', type=int)
+    swim.add_argument('strokes', type=_stroke_count)
     _gait_flags(swim)
     swim.set_defaults(run=_swim)
     sub.add_parser('status', help='gait state, driver diagnostics, last estimate').set_defaults(
@@ -185,9 +199,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if getattr(args, 'strokes', 0) < 0:
-        print('flipperctl: error: strokes must be >= 0', file=sys.stderr)
-        return 2
     prefer_udp_transport()
     rclpy.init()
     ctl = Ctl(args.timeout)
