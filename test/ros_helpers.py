@@ -34,10 +34,11 @@ class NodeProcess:
         self._log.flush()
         return Path(self._log.name).read_text(errors='replace')
 
-    def stop(self, timeout: float = 5.0) -> int:
-        """SIGINT, then SIGKILL after timeout; return the exit code."""
+    def stop(self, timeout: float = 5.0, signal_first: bool = True) -> int:
+        """SIGINT (unless already signalled), then SIGKILL after timeout; return the exit code."""
         if self.process.poll() is None:
-            self.process.send_signal(signal.SIGINT)
+            if signal_first:
+                self.process.send_signal(signal.SIGINT)
             try:
                 self.process.wait(timeout)
             except subprocess.TimeoutExpired:

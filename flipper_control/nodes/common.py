@@ -1,9 +1,12 @@
 """Shared node plumbing: the Jazzy main() form and descriptor helpers."""
 
 from collections.abc import Callable
+import ctypes
 import os
 from pathlib import Path
+import signal
 import sys
+import threading
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
@@ -11,6 +14,7 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 import yaml
 
 
@@ -99,6 +103,24 @@ def check_params_files(argv: list[str]) -> None:
                                      f'{{ros__parameters: {{...}}}} mappings')
 
 
+SPIN_PERIOD_S = 0.1   # the longest a SIGINT or SIGTERM waits for the spin loop to notice it
+SUPERVISOR_PID_ENV = 'FLIPPER_SUPERVISOR_PID'   # set by bringup for its children
+PR_SET_PDEATHSIG = 1   # linux/prctl.h
+
+
+def die_with_supervisor() -> None:
+    """Get SIGTERM when bringup dies, even by SIGKILL, so no node runs on orphaned.
+
+    SIGTERM takes the node's normal stop path: servo_driver parks, then stops pulses.
+    """
+    supervisor = os.environ.get(SUPERVISOR_PID_ENV)
+    if not supervisor or not sys.platform.startswith('linux'):
+        return
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    if os.getppid() != int(supervisor):   # it died before prctl took effect
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Spin a node in the Jazzy form; a bad configuration exits 2 with one line."""
     prefer_udp_transport()
@@ -107,30 +129,42 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     except ConfigurationError as error:
         print(f'error: {error}', file=sys.stderr)
         return 2
-    try:
-        rclpy.init(args=args)
+    try:   # our own handlers: rclpy's shut the context down under a running callback
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except RCLError as error:   # e.g. a params file that is not valid YAML
         print(f'error: cannot start: {_one_line(error)}', file=sys.stderr)
         return 2
-    node = None
+    stop = threading.Event()
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, lambda *_: stop.set())
+    die_with_supervisor()
+    node = executor = None
     try:
         node = factory()
         executor = _executor(node)
         executor.add_node(node)
         until = getattr(node, 'done', None)   # a node that ends by itself sets this Event
-        while rclpy.ok() and not (until is not None and until.is_set()):
-            executor.spin_once(timeout_sec=0.1)
+        while rclpy.ok() and not stop.is_set() and not (until is not None and until.is_set()):
+            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
     except ConfigurationError as error:
         print(f'error: {error}', file=sys.stderr)
         return 2
     except (InvalidParameterTypeException, InvalidParameterValueException) as error:
         print(f'error: bad parameter: {_one_line(error)}', file=sys.stderr)
         return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     finally:
+        # A second Ctrl-C must not cut the park short (pulses would stay on): the finish is
+        # bounded (park_s <= 5 s), and SIGKILL is still there for the impatient.
+        for number in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(number, signal.SIG_IGN)
         if node is not None:
             getattr(node, 'finish', lambda: None)()  # park servos, close files, ... on any exit
+        if executor is not None:   # before the node: a collected executor touches its handles
+            executor.shutdown(timeout_sec=1.0)
+            del executor
+        if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -40,6 +40,7 @@ AUTOSTART_RETRY_S = 1.0
 LOG_THROTTLE_S = 2.0
 FIRST_REPLY_TIMEOUT_S = 1.0   # on_activate: the device must answer within this
 IO_STOP_MARGIN_S = 0.5
+DIAGNOSTICS_PERIOD_S = 0.5
 KNOWN_PHASES = frozenset(value for name, value in vars(FlipperCommand).items()
                          if name.startswith('PHASE_'))
 RUNTIME_FLOATS = ('command_timeout_s', 'estop_lock_timeout_s')
@@ -61,7 +62,9 @@ class ServoDriver(LifecycleNode):
         self.create_subscription(Bool, 'estop_lock', self._on_estop_lock, 10)
         self.create_service(Trigger, 'estop', self._on_estop)
         self.create_service(Trigger, 'reset_estop', self._on_reset_estop)
-        self.create_timer(1.0, self._diagnostics, clock=self.steady)
+        self.configure_failure = ''
+        # Twice a second: bringup takes diagnostics as the driver's heartbeat (1 s to stall).
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._diagnostics, clock=self.steady)
         self._apply_realtime(self.get_parameter('realtime_priority').value)
         if self.get_parameter('autostart').value:
             self._autostart_timer = self.create_timer(0.01, self._autostart_once,
@@ -148,17 +151,15 @@ class ServoDriver(LifecycleNode):
     # Lifecycle transitions (ros2_control's hardware pattern).
     def on_configure(self, state: State) -> TransitionCallbackReturn:
         get = self.get_parameter
-        try:
-            calibration = load_calibration(get('calibration_file').value)
-        except CalibrationError as error:
-            self.get_logger().error(f'configure failed: {error}')
-            return TransitionCallbackReturn.FAILURE
         link = SerialLink(get('port').value, get('baud').value)
         try:
+            calibration = load_calibration(get('calibration_file').value)
             link.open()
-        except MaestroError as error:
+        except (CalibrationError, MaestroError) as error:
+            self.configure_failure = str(error)
             self.get_logger().error(f'configure failed: {error}')
             return TransitionCallbackReturn.FAILURE
+        self.configure_failure = ''
         self.core = DriverCore(calibration, self._config())
         self.core.connected_at(time.monotonic())
         self.io = DriverIO(self.core, link, self.lock, 1.0 / get('feedback_rate').value,
@@ -325,7 +326,9 @@ class ServoDriver(LifecycleNode):
     def _diagnostic_values(self, status: DiagnosticStatus) -> dict:
         core = self.core
         if core is None:
-            status.level, status.message = DiagnosticStatus.WARN, 'unconfigured'
+            status.level, status.message = ((DiagnosticStatus.ERROR, f'cannot configure: '
+                                             f'{self.configure_failure}') if self.configure_failure
+                                            else (DiagnosticStatus.WARN, 'unconfigured'))
             return {'connected': False, 'active': False, 'estop': False}
         with self.lock:
             level, status.message = core.health(time.monotonic())

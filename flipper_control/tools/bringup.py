@@ -10,11 +10,22 @@ from dataclasses import dataclass
 import os
 from pathlib import Path
 import signal
+import stat
 import subprocess
 import sys
 import time
 
+import rclpy
+from rclpy.signals import SignalHandlerOptions
+
 from flipper_control.model.geometry import config_dir
+from flipper_control.nodes.common import (
+    check_params_files,
+    ConfigurationError,
+    prefer_udp_transport,
+    SUPERVISOR_PID_ENV,
+)
+from flipper_control.tools.liveness import DEFAULT_STALL_TIMEOUT_S, HEARTBEATS, LivenessWatch
 
 STOP_TIMEOUT_S = 0.6
 # servo_driver holds the safe pose park_s (0.5 s) before it stops pulses and exits.
@@ -65,17 +76,35 @@ class Supervisor:
     def __init__(self, members: list[Child], log_dir: Path) -> None:
         self.members = members
         self.log_dir = log_dir
+        self.watch: LivenessWatch | None = None
         self.log_dir.mkdir(parents=True, exist_ok=True)
 
     def start(self, name_filter: tuple[str, ...] | None = None) -> None:
         for child in self.members:
             if child.process is None and (name_filter is None or child.name in name_filter):
                 log = open(self.log_dir / f'{child.name}.log', 'w')
-                child.process = subprocess.Popen(child.argv, stdout=log, stderr=subprocess.STDOUT,
-                                                 start_new_session=True)
+                child.process = subprocess.Popen(
+                    child.argv, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+                    env={**os.environ, SUPERVISOR_PID_ENV: str(os.getpid())})
 
     def dead(self) -> list[Child]:
         return [c for c in self.members if c.process is not None and c.process.poll() is not None]
+
+    def failure(self) -> str | None:
+        """Say which child died or stalled (and why, as far as bringup can tell), or None."""
+        dead = self.dead()
+        if dead:
+            log = self.log_dir / f'{dead[0].name}.log'
+            return (f'{dead[0].name} exited with {dead[0].process.returncode}: '
+                    f'{last_log_line(log)} (log: {log})')
+        stalled = self.watch.stalled() if self.watch else []
+        if stalled:
+            (name, silent), others = stalled[0], [n for n, _ in stalled[1:]]
+            topics = ', '.join(topic for topic, _ in HEARTBEATS[name])
+            also = f'; silent since too: {", ".join(others)}' if others else ''
+            return (f'{name} stalled: nothing on {topics} for {silent:.1f} s (its process is '
+                    f'alive but not working){also}; stopping the node set')
+        return None
 
     def stop(self) -> dict[str, int]:
         codes = {}
@@ -99,10 +128,36 @@ class Supervisor:
 def _wait_for_path(path: Path, timeout: float, supervisor: Supervisor, stop: dict) -> bool:
     deadline = time.monotonic() + timeout
     while not path.exists():
-        if time.monotonic() > deadline or supervisor.dead() or stop['requested']:
+        if time.monotonic() > deadline or supervisor.failure() or stop['requested']:
             return False
         time.sleep(0.05)
     return True
+
+
+def last_log_line(path: Path) -> str:
+    """Return the last non-empty line of a child's log: its one-line error, if it gave one."""
+    try:
+        lines = [line for line in path.read_text(errors='replace').splitlines() if line.strip()]
+    except OSError:
+        return ''
+    return lines[-1].strip() if lines else ''
+
+
+def check_arguments(args: argparse.Namespace) -> str | None:
+    """Return why the node set cannot start with these arguments, or None."""
+    try:
+        check_params_files(['--params-file', args.params_file])
+    except ConfigurationError as error:
+        return str(error)
+    if args.hardware:
+        try:
+            mode = os.stat(args.hardware).st_mode
+        except OSError as error:
+            return f'serial port {args.hardware}: {error.strerror}'
+        if not stat.S_ISCHR(mode):
+            return (f'serial port {args.hardware} is not a character device (a Maestro is '
+                    f'/dev/ttyACM0 or /dev/serial/by-id/...)')
+    return None
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -118,19 +173,47 @@ def _parser() -> argparse.ArgumentParser:
                         help='where the run folder (logs, bag, demo plots) goes')
     parser.add_argument('--no-record', dest='record', action='store_false',
                         help='do not record every topic to <run folder>/bag')
+    parser.add_argument('--stall-timeout', type=float, default=DEFAULT_STALL_TIMEOUT_S,
+                        metavar='S', help='a node silent this long on all its heartbeat '
+                        f'topics is stalled: stop the set (default {DEFAULT_STALL_TIMEOUT_S:g})')
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    if not Path(args.params_file).is_file():
-        print(f'bringup: error: params file {args.params_file} not found', file=sys.stderr)
-        return 2
-    if args.hardware and not Path(args.hardware).exists():
-        print(f'bringup: error: serial port {args.hardware} does not exist', file=sys.stderr)
+    problem = check_arguments(args)
+    if problem:
+        print(f'bringup: error: {problem}', file=sys.stderr)
         return 2
     run_dir = Path(args.runs_dir) / time.strftime('run-%Y%m%d-%H%M%S')
     supervisor = Supervisor(children(args, run_dir), run_dir / 'logs')
+    prefer_udp_transport()
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        supervisor.watch = LivenessWatch([c.name for c in supervisor.members], args.stall_timeout)
+        return _run(args, run_dir, supervisor)
+    finally:
+        supervisor.watch.close()
+        rclpy.try_shutdown()
+
+
+def _supervise(supervisor: Supervisor, stop: dict) -> int:
+    """Wait for Ctrl-C or a failure; say the driver's configure problem once as it changes."""
+    said = ''
+    while not stop['requested']:
+        failure = supervisor.failure()
+        if failure:
+            print(f'bringup: {failure}', file=sys.stderr, flush=True)
+            return 1
+        problem = supervisor.watch.driver_problem
+        if problem and problem != said:
+            print(f'bringup: servo_driver: {problem}', file=sys.stderr, flush=True)
+        said = problem
+        time.sleep(0.05)
+    return 0
+
+
+def _run(args: argparse.Namespace, run_dir: Path, supervisor: Supervisor) -> int:
     stop = {'requested': False}
 
     def request_stop(signum, frame) -> None:
@@ -154,14 +237,7 @@ def main(argv: list[str] | None = None) -> int:
             from flipper_control.tools.demo import run_demo
             code = run_demo(run_dir, stop, supervisor)
         else:
-            while not stop['requested']:
-                dead = supervisor.dead()
-                if dead:
-                    print(f'bringup: {dead[0].name} exited with {dead[0].process.returncode}; '
-                          f'see {run_dir / "logs" / (dead[0].name + ".log")}', file=sys.stderr)
-                    code = 1
-                    break
-                time.sleep(0.05)
+            code = _supervise(supervisor, stop)
     finally:
         started = time.monotonic()
         codes = supervisor.stop()

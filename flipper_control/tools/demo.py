@@ -9,10 +9,8 @@ import numpy as np
 import rclpy
 from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
-from flipper_control.nodes.common import prefer_udp_transport
 from flipper_control.plots import ESTIMATE_COLUMNS, estimate_row, plot_estimates
 from flipper_interfaces_msgs.action import Swim
 from flipper_interfaces_msgs.msg import FlipperEstimate, GaitParams, GaitState
@@ -59,7 +57,7 @@ class DemoClient:
     def spin_until(self, condition, timeout: float, what: str) -> None:
         deadline = time.monotonic() + timeout
         while not condition():
-            if self.stop['requested'] or self.supervisor.dead():
+            if self.stop['requested'] or self.supervisor.failure():
                 raise Stopped(what)
             if time.monotonic() > deadline:
                 raise TimeoutError(f'timed out after {timeout:g} s waiting for {what}')
@@ -118,9 +116,7 @@ def _write_outputs(run_dir: Path, client: DemoClient) -> list[Path]:
 
 def run_demo(run_dir: Path, stop: dict, supervisor) -> int:
     """Drive the demo; return the exit code for bringup."""
-    prefer_udp_transport()
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    client = DemoClient(stop, supervisor)
+    client = DemoClient(stop, supervisor)   # rclpy is bringup's, initialised and shut down there
     try:
         client.spin_until(lambda: client.diagnostics.get('active') == 'True', 45.0,
                           'servo_driver to become active')
@@ -149,7 +145,6 @@ def run_demo(run_dir: Path, stop: dict, supervisor) -> int:
         return 1
     finally:
         client.node.destroy_node()
-        rclpy.try_shutdown()
 
 
 

@@ -1,0 +1,72 @@
+"""bringup's liveness watch: each node's heartbeat topics, a stall noticed within a second.
+
+A process can be alive and stuck (a callback that never returns, a spin at 100 % CPU), so
+bringup also listens to what every node publishes anyway and calls a node stalled when all
+of its heartbeat topics fall silent for stall_timeout_s after it was first heard.
+"""
+
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate, GaitState
+
+# Node name -> topics it publishes at >= 2 Hz in every state (docs/operating.md).
+HEARTBEATS = {
+    'mock_hardware': (('mock/joint_states', JointState),),
+    'servo_driver': (('diagnostics', DiagnosticArray), ('joint_states', JointState)),
+    'gait_phase': (('flipper/gait_state', GaitState), ('flipper/command', FlipperCommand)),
+    'estimator': (('flipper/estimate', FlipperEstimate),),
+}
+DEFAULT_STALL_TIMEOUT_S = 1.0
+
+
+class LivenessWatch:
+    """Heartbeats of the watched nodes, heard on a thread of its own."""
+
+    def __init__(self, names: list[str], stall_timeout_s: float = DEFAULT_STALL_TIMEOUT_S) -> None:
+        self.stall_timeout_s = stall_timeout_s
+        self.last_heard: dict[str, float] = {}
+        self.driver_problem = ''   # the driver's diagnostics message while it is ERROR
+        self.node = Node('bringup')
+        for name in names:
+            for topic, kind in HEARTBEATS.get(name, ()):
+                self.node.create_subscription(kind, topic, self._heard(name), 10)
+        self.node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics, 10)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, name='liveness', daemon=True)
+        self._running = True
+        self._thread.start()
+
+    def _heard(self, name: str):
+        def on_message(_message) -> None:
+            self.last_heard[name] = time.monotonic()
+        return on_message
+
+    def _on_diagnostics(self, message: DiagnosticArray) -> None:
+        for status in message.status:
+            if status.name.endswith(': maestro'):
+                error = status.level[0] >= DiagnosticStatus.ERROR[0]
+                self.driver_problem = status.message if error else ''
+
+    def _spin(self) -> None:
+        while self._running:
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def stalled(self) -> list[tuple[str, float]]:
+        """Nodes heard once and silent since beyond the timeout: (name, silent s), oldest first."""
+        now = time.monotonic()
+        silent = [(name, now - heard) for name, heard in self.last_heard.items()
+                  if now - heard > self.stall_timeout_s]
+        return sorted(silent, key=lambda item: -item[1])
+
+    def close(self) -> None:
+        self._running = False
+        self._thread.join(timeout=1.0)
+        self.executor.shutdown(timeout_sec=0.5)
+        self.node.destroy_node()

@@ -1,0 +1,185 @@
+"""bringup as a supervisor: bad arguments said at once, stalls noticed, no orphan on SIGKILL.
+
+In its own module so that no other bringup shares the ROS domain while these run.
+"""
+
+import math
+import os
+from pathlib import Path
+import shutil
+import signal
+import subprocess
+import time
+
+import pytest
+from ros_helpers import executable, NodeProcess, spin_until
+from test_swim import Swimmer
+
+from flipper_interfaces_msgs.msg import GaitParams
+
+pytestmark = [pytest.mark.system, pytest.mark.timeout(120)]
+
+HELD = GaitParams(mode=GaitParams.MODE_HOLD, left_spread=2.0, right_spread=2.0,
+                  swing_amplitude=0.3)
+
+
+def _bringup(tmp_path: Path, *args: str) -> NodeProcess:
+    return NodeProcess([shutil.which('bringup'), '--runs-dir', str(tmp_path), '--no-record',
+                        *args])
+
+
+def _children(pid: int) -> dict[int, str]:
+    """PID -> command line of every process whose parent is pid."""
+    found = {}
+    for entry in Path('/proc').iterdir():
+        try:
+            stat = (entry / 'stat').read_text()
+            if entry.name.isdigit() and int(stat.rsplit(')', 1)[1].split()[1]) == pid:
+                found[int(entry.name)] = (entry / 'cmdline').read_text().replace('\0', ' ')
+        except (OSError, ValueError, IndexError):
+            continue
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != 'Z'
+
+
+def _wait_exit(process: NodeProcess, ros_node, timeout: float) -> int:
+    spin_until(ros_node, lambda: process.process.poll() is not None, timeout, 'bringup to exit')
+    return process.process.returncode
+
+
+def test_a_regular_file_as_hardware_is_refused_at_once(tmp_path):
+    fake = tmp_path / 'ttyACM0'
+    fake.write_text('')
+    result = subprocess.run([shutil.which('bringup'), '--hardware', str(fake)],
+                            capture_output=True, text=True, timeout=30)
+    assert result.returncode == 2
+    assert result.stderr.strip() == (f'bringup: error: serial port {fake} is not a character '
+                                     'device (a Maestro is /dev/ttyACM0 or /dev/serial/by-id/...)')
+
+
+def test_a_params_file_with_a_syntax_error_is_one_line(tmp_path):
+    params = tmp_path / 'params.yaml'
+    params.write_text('servo_driver:\n  ros__parameters:\n    baud: [9600\n')
+    result = subprocess.run([shutil.which('bringup'), '--params-file', str(params)],
+                            capture_output=True, text=True, timeout=30)
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
+    assert f'params file {params}: not valid YAML (line 4)' in result.stderr
+
+
+def test_a_device_the_driver_cannot_configure_is_said_on_bringups_output(ros_node, tmp_path):
+    process = _bringup(tmp_path, '--hardware', '/dev/null')
+    try:
+        spin_until(ros_node, lambda: 'bringup: servo_driver: cannot configure: cannot open '
+                   'serial port /dev/null' in process.output(), 20.0, 'the reason on stderr')
+    finally:
+        assert process.stop() == 0, process.output()
+
+
+def test_a_parameter_of_the_wrong_type_names_node_and_parameter(ros_node, tmp_path):
+    source = Path(__file__).resolve().parents[1] / 'config' / 'flipper_params.yaml'
+    params = tmp_path / 'params.yaml'
+    params.write_text(source.read_text().replace('command_timeout_s: 0.25',
+                                                 'command_timeout_s: 1'))
+    process = _bringup(tmp_path, '--params-file', str(params), '--link', str(tmp_path / 'm'))
+    try:
+        assert _wait_exit(process, ros_node, 30.0) == 1
+    finally:
+        process.stop()
+    assert ("servo_driver exited with 2: error: bad parameter: Trying to set parameter "
+            "'command_timeout_s' to '1' of type 'INTEGER', expecting type 'DOUBLE'"
+            in process.output()), process.output()
+    assert 'Traceback' not in process.output()
+
+
+def test_a_stalled_node_is_reported_within_a_second_and_the_set_stopped(ros_node, tmp_path):
+    process = _bringup(tmp_path, '--link', str(tmp_path / 'maestro'))
+    try:
+        Swimmer(ros_node).ready()
+        gait = next(pid for pid, line in _children(process.process.pid).items()
+                    if 'flipper_control.nodes.gait_phase' in line)
+        os.kill(gait, signal.SIGSTOP)   # alive, but not working: what a hung callback looks like
+        stalled = time.monotonic()
+        code = _wait_exit(process, ros_node, 15.0)
+        noticed = time.monotonic() - stalled
+    finally:
+        process.stop()
+    assert code == 1
+    assert 'bringup: gait_phase stalled: nothing on flipper/gait_state, flipper/command for 1.' \
+        in process.output(), process.output()
+    assert noticed < 4.0   # 1 s to notice, then the ordered stop (the stopped node is killed)
+
+
+def test_sigkill_of_bringup_stops_every_node_and_the_driver_parks(ros_node, tmp_path):
+    link = tmp_path / 'maestro'
+    mock = NodeProcess([executable('mock_hardware'), '--ros-args', '-p', f'link_path:={link}'])
+    spin_until(ros_node, link.exists, 20.0, 'the mock pty')
+    process = _bringup(tmp_path, '--hardware', str(link))
+    try:
+        swimmer = Swimmer(ros_node).ready()
+        assert swimmer.call(HELD).success
+        spin_until(ros_node, lambda: swimmer.mock and abs(
+            swimmer.mock[-1][1]['left_spread'] - 1.0) < 0.02, 10.0, 'the held pose')
+        children = _children(process.process.pid)
+        assert len(children) == 3, children   # driver, gait, estimator (the mock is ours)
+        process.process.kill()
+        spin_until(ros_node, lambda: not any(_alive(pid) for pid in children), 10.0,
+                   'every child of the killed bringup to exit')
+        spin_until(ros_node, lambda: math.isnan(swimmer.mock[-1][1]['left_spread']), 5.0,
+                   'pulses off at the mock')
+    finally:
+        process.stop()
+        mock.stop()
+    powered = [p for _, p in swimmer.mock if not math.isnan(p['left_spread'])]
+    assert all(abs(powered[-1][name]) < 0.02 for name in powered[-1]), f'not parked: {powered[-1]}'
+
+
+def test_every_node_exits_0_on_sigint_and_sigterm_20_times_in_a_row(ros_node, tmp_path):
+    from sensor_msgs.msg import JointState
+
+    from flipper_interfaces_msgs.msg import FlipperEstimate
+    heard: dict[str, float] = {}   # topic -> newest header stamp (s, wall clock)
+
+    def hear(topic: str):
+        def on_message(message) -> None:
+            heard[topic] = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+        return on_message
+
+    ros_node.create_subscription(FlipperEstimate, 'flipper/estimate', hear('estimate'), 10)
+    ros_node.create_subscription(JointState, 'joint_states', hear('joints'), 10)
+    params = Path(__file__).resolve().parents[1] / 'config' / 'flipper_params.yaml'
+    link = tmp_path / 'maestro'
+    failures = []
+    for round_number in range(20):
+        started = time.time()
+        nodes = {
+            'mock_hardware': NodeProcess([executable('mock_hardware'), '--ros-args', '-p',
+                                          f'link_path:={link}']),
+            'servo_driver': NodeProcess([executable('servo_driver'), '--ros-args',
+                                         '--params-file', str(params), '-p', f'port:={link}',
+                                         '-p', 'autostart:=true']),
+            'gait_phase': NodeProcess([executable('gait_phase')]),
+            'estimator': NodeProcess([executable('estimator')]),
+            'recorder': NodeProcess([executable('recorder'), '--ros-args', '-p',
+                                     f'output:={tmp_path / f"bag{round_number}"}']),
+        }
+        try:   # stop while messages flow: the estimator and recorder are taking them
+            spin_until(ros_node, lambda started=started: min(
+                heard.get('estimate', 0), heard.get('joints', 0)) > started, 30.0,
+                'traffic from this round')
+        finally:
+            sig = signal.SIGINT if round_number % 2 else signal.SIGTERM
+            for node in nodes.values():
+                node.process.send_signal(sig)
+            for name, node in nodes.items():
+                code = node.stop(timeout=10.0, signal_first=False)
+                if code != 0 or 'Traceback' in node.output():
+                    failures.append(f'round {round_number} {sig.name} {name} exit {code}: '
+                                    f'{node.output()[-600:]}')
+    assert not failures, '\n'.join(failures)
