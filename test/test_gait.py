@@ -142,7 +142,22 @@ def test_bad_preset_file_names_file_preset_and_field(tmp_path):
     path.write_text('presets:\n  wide: {left_spread: 200 deg, right_spread: 1.0, '
                     'closed_spread: 0, swing_amplitude: 0.8, push_velocity: 5, '
                     'recover_velocity: 2, glide_duration: 0.3}\n')
-    with pytest.raises(GaitError, match=r'preset wide: left_spread=3.491 rad is outside'):
+    with pytest.raises(GaitError, match=r'presets.wide: left_spread=3.491 rad is outside'):
+        load_presets(path)
+
+
+@pytest.mark.parametrize(('value', 'message'), [
+    ('null', 'presets.fast.push_velocity: None is not of type'),
+    ('fast', "presets.fast.push_velocity: 'fast' is not of type"),
+    ('.nan', 'presets.fast.push_velocity: must be a finite number'),
+    ('0', 'presets.fast.push_velocity: 0 is less than or equal to the minimum of 0'),
+])
+def test_a_preset_field_of_the_wrong_type_is_one_clear_line(tmp_path, value, message):
+    path = tmp_path / 'gaits.yaml'
+    path.write_text(f'presets:\n  fast: {{left_spread: 1.0, right_spread: 1.0, closed_spread: 0, '
+                    f'swing_amplitude: 0.8, push_velocity: {value}, recover_velocity: 2, '
+                    'glide_duration: 0.3}\n')
+    with pytest.raises(GaitError, match=f'^{path}: {message}'):
         load_presets(path)
 
 

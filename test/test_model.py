@@ -136,10 +136,20 @@ def test_bad_spread_in_inverse_kinematics():
 
 
 @pytest.mark.parametrize(('edit', 'message'), [
-    (('e: 0.085', 'e: -0.085'), 'toe_lengths_m.e must be a positive number'),
-    (('force_form: paper', 'force_form: magic'), "water.force_form must be 'paper'"),
-    (('gear_ratio: 1.5625', 'gear_ratio: .nan'), 'gear_ratio must be a positive number'),
-    (('servo_range_rad: [0.0', 'servo_range_rad: [2.0'), 'servo_range_rad must be'),
+    (('e: 0.085', 'e: -0.085'), 'toe_lengths_m.e: -0.085 is less than the minimum of 0.005'),
+    (('force_form: paper', 'force_form: magic'), "water.force_form: 'magic' is not one of"),
+    (('gear_ratio: 1.5625', 'gear_ratio: .nan'), 'gear_ratio: must be a finite number'),
+    (('gear_ratio: 1.5625', 'gear_ratio: 1.0e-9'), 'gear_ratio: 1e-09 is less than the minimum'),
+    (('gear_ratio: 1.5625', 'gear_ratio: 1e-9'), 'YAML 1.1 reads 1e-9 as text'),
+    (('a: 0.065', 'a: 1.0e+6'), 'toe_lengths_m.a: 1000000.0 is greater than the maximum of 0.5'),
+    (('servo_range_rad: [0.0', 'servo_range_rad: [2.0'), 'servo_range_rad.0: 2.0 is greater'),
+    (('mu_pa: [450000.0', 'mu_pa: [a'), r"membrane.mu_pa.0: 'a' is not of type 'number'"),
+    (('mu_pa: [450000.0', 'mu_pa: [-450000.0'), r'membrane.mu_pa.0: -450000.0 is less than or'),
+    (('alpha: [2.0, 2.0, 2.0]', 'alpha: [0, 0, 0]'), r'membrane.alpha.\d: 0 is less than or'),
+    (('alpha: [2.0, 2.0, 2.0]', 'alpha: [-2, -2, -2]'), r'membrane.alpha.\d: -2 is less than or'),
+    (('alpha: [2.0, 2.0, 2.0]', 'alpha: [1, 1, 1]'),
+     'the model cannot use these values: the membrane'),
+    (('alpha: [2.0, 2.0, 2.0]', 'alpha: [2.0, 2.0]'), 'must have one length'),
     (('toe_lengths_m:', 'toe_lengths_m: [\n'), 'not valid YAML'),
 ])
 def test_bad_geometry_file_names_file_and_field(tmp_path, edit, message):

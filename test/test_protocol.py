@@ -123,11 +123,20 @@ def test_calibration_maps_angles_to_pulses_both_directions():
 @pytest.mark.parametrize(('edit', 'message'), [
     (('channel: 1\n', 'channel: 0\n'), 'left_swing: channel 0 is already used by left_spread'),
     (('pulse_min_us: 1000.0', 'pulse_min_us: 2100.0'), 'pulse_min_us must be < pulse_max_us'),
-    (('pulse_max_us: 2000.0', 'pulse_max_us: 2600.0'), 'pulse_max_us must be within 500-2500'),
+    (('pulse_max_us: 2000.0', 'pulse_max_us: 2600.0'),
+     'joints.left_spread.pulse_max_us: 2600.0 is greater than the maximum of 2500'),
     (('angle_min_rad: -0.8', 'angle_min_rad: 0.9'), 'angle_min_rad must be < angle_max_rad'),
     (('angle_max_rad: 1.5707963267948966', 'angle_max_rad: 2.0'), 'within \\[0, pi/2\\]'),
-    (('direction: 1\n', 'direction: 2\n'), 'direction must be 1 or -1'),
-    (('speed: 0\n', 'speed: .nan\n'), 'field speed must be a finite int'),
+    (('direction: 1\n', 'direction: 2\n'), r'joints.left_spread.direction: 2 is not one of'),
+    (('speed: 0\n', 'speed: .nan\n'), 'joints.left_spread.speed: must be a finite number'),
+    (('speed: 0\n', 'speed: 99999\n'),
+     'joints.left_spread.speed: 99999 is greater than the maximum of 16383'),
+    (('acceleration: 0\n', 'acceleration: 300\n'),
+     'joints.left_spread.acceleration: 300 is greater than the maximum of 255'),
+    (('max_velocity_rad_s: 5.5', 'max_velocity_rad_s: 1.0e-12'),
+     'joints.left_spread.max_velocity_rad_s: 1e-12 is less than the minimum of 0.1'),
+    (('channel: 0\n', 'channel: zero\n'), "joints.left_spread.channel: 'zero' is not of type"),
+    (('    speed: 0\n', '    sped: 0\n'), 'joints.left_spread'),
 ])
 def test_bad_calibration_names_file_joint_and_field(tmp_path, edit, message):
     path = tmp_path / 'calibration.yaml'

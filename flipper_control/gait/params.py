@@ -72,31 +72,24 @@ def parse_angle(value: object, where: str) -> float:
 
 
 def _preset_values(path: Path, name: str, raw: dict, defaults: dict) -> dict:
-    values = {}
-    for key, value in {**defaults, **raw}.items():
-        if key not in FIELDS:
-            raise GaitError(f'{path}: preset {name}: unknown field {key!r}')
-        where = f'{path}: preset {name}: {key}'
-        values[key] = parse_angle(value, where) if key in ANGLE_FIELDS else float(value)
+    values = {key: parse_angle(value, f'{path}: presets.{name}.{key}') if key in ANGLE_FIELDS
+              else float(value) for key, value in {**defaults, **raw}.items()}
     missing = [f for f in FIELDS if f not in values]
     if missing:
-        raise GaitError(f'{path}: preset {name}: missing {missing}')
+        raise GaitError(f'{path}: presets.{name}: missing {missing} (and no default)')
     return values
 
 
 def load_presets(path: str | Path) -> dict[str, Gait]:
-    """Load config/gaits.yaml; each preset validated for range (not for servo limits)."""
+    """Load config/gaits.yaml (schema-checked), then each preset checked for range."""
     path = Path(path)
-    raw = read_yaml(path, GaitError, 'gait presets')
-    if not isinstance(raw, dict) or not isinstance(raw.get('presets'), dict):
-        raise GaitError(f'{path}: expected a "presets" mapping')
-    defaults = raw.get('defaults', {}) or {}
+    raw = read_yaml(path, GaitError, 'gait presets', schema='gaits')
+    defaults = raw.get('defaults') or {}
     presets = {}
     for name, values in raw['presets'].items():
-        if not isinstance(values, dict):
-            raise GaitError(f'{path}: preset {name}: expected a mapping')
-        gait = Gait(mode=MODE_SWIM, preset=name, **_preset_values(path, name, values, defaults))
-        check_ranges(gait, f'{path}: preset {name}')
+        gait = Gait(mode=MODE_SWIM, preset=name, **_preset_values(path, name, values or {},
+                                                                  defaults))
+        check_ranges(gait, f'{path}: presets.{name}')
         presets[name] = gait
     return presets
 

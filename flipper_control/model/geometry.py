@@ -1,11 +1,10 @@
 """Flipper geometry and constants, loaded and validated from config/flipper_geometry.yaml."""
 
 from dataclasses import dataclass, field
-import math
 import os
 from pathlib import Path
 
-from flipper_control.model.errors import GeometryError
+from flipper_control.model.errors import GeometryError, ModelError
 from flipper_control.yaml_file import read_yaml
 
 DEFAULT_GEOMETRY_FILE = 'flipper_geometry.yaml'
@@ -87,73 +86,51 @@ def config_dir() -> Path:
     return Path(get_package_share_directory('flipper_control')) / 'config'
 
 
-def _positive(path: Path, name: str, value: object) -> float:
-    if not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
-        raise GeometryError(f'{path}: {name} must be a positive number, got {value!r}')
-    return float(value)
-
-
-def _section(path: Path, raw: dict, name: str) -> dict:
-    section = raw.get(name)
-    if not isinstance(section, dict):
-        raise GeometryError(f'{path}: missing section {name!r}')
-    return section
-
-
-def _build(path: Path, raw: dict) -> Geometry:
-    toes = _section(path, raw, 'toe_lengths_m')
-    toe = {k: _positive(path, f'toe_lengths_m.{k}', toes.get(k)) for k in 'abcef'}
-    membrane = _section(path, raw, 'membrane')
-    water = _section(path, raw, 'water')
-    body = _section(path, raw, 'body')
-    servo = _section(path, raw, 'servo')
-    servo_range = raw.get('servo_range_rad')
-    if (not isinstance(servo_range, list) or len(servo_range) != 2
-            or not 0 <= servo_range[0] < servo_range[1] <= math.pi / 2 + 1e-9):
-        raise GeometryError(f'{path}: servo_range_rad must be [min, max] within [0, pi/2], '
-                            f'got {servo_range!r}')
-    if water.get('force_form') not in ('paper', 'textbook'):
-        raise GeometryError(f"{path}: water.force_form must be 'paper' or 'textbook', "
-                            f'got {water.get("force_form")!r}')
-    mu, alpha = membrane.get('mu_pa'), membrane.get('alpha')
-    if not isinstance(mu, list) or not isinstance(alpha, list) or len(mu) != len(alpha) or not mu:
-        raise GeometryError(f'{path}: membrane.mu_pa and membrane.alpha must be lists of one '
-                            'length (the Ogden order)')
-    forces = membrane.get('design_end_force_n')
-    if not isinstance(forces, list) or len(forces) != 4:
-        raise GeometryError(f'{path}: membrane.design_end_force_n needs 4 values (N)')
-    offset = raw.get('pivot_offset_m', 0.0)
-    if not isinstance(offset, int | float) or offset < 0:
-        raise GeometryError(f'{path}: pivot_offset_m must be >= 0, got {offset!r}')
+def _build(raw: dict) -> Geometry:
+    """Build a Geometry from a schema-checked mapping (every type and range holds)."""
+    toes, membrane, servo = raw['toe_lengths_m'], raw['membrane'], raw['servo']
     return Geometry(
-        toe_a=toe['a'], toe_b=toe['b'], toe_c=toe['c'], toe_e=toe['e'], toe_f=toe['f'],
-        gear_ratio=_positive(path, 'gear_ratio', raw.get('gear_ratio')),
-        pivot_offset=float(offset),
-        servo_min=float(servo_range[0]), servo_max=float(servo_range[1]),
-        flipper_width=_positive(path, 'flipper_width_m', raw.get('flipper_width_m')),
-        swing_radius=_positive(path, 'swing_radius_m', raw.get('swing_radius_m')),
+        toe_a=toes['a'], toe_b=toes['b'], toe_c=toes['c'], toe_e=toes['e'], toe_f=toes['f'],
+        gear_ratio=raw['gear_ratio'], pivot_offset=float(raw.get('pivot_offset_m', 0.0)),
+        servo_min=float(raw['servo_range_rad'][0]), servo_max=float(raw['servo_range_rad'][1]),
+        flipper_width=raw['flipper_width_m'], swing_radius=raw['swing_radius_m'],
         membrane=Membrane(
-            mu_pa=tuple(float(m) for m in mu), alpha=tuple(float(a) for a in alpha),
-            thickness_m=_positive(path, 'membrane.thickness_m', membrane.get('thickness_m')),
-            unit_width_m=_positive(path, 'membrane.unit_width_m', membrane.get('unit_width_m')),
-            design_end_force_n=tuple(_positive(path, 'membrane.design_end_force_n', f)
-                                     for f in forces)),
-        water=Water(**{k: (v if k == 'force_form' else _positive(path, f'water.{k}', v))
-                       for k, v in water.items()}),
-        body=Body(**{k: _positive(path, f'body.{k}', v) for k, v in body.items()}),
-        rated_torque_nm=_positive(path, 'servo.rated_torque_nm', servo.get('rated_torque_nm')),
-        servo_speed_rad_s=_positive(path, 'servo.speed_rad_s', servo.get('speed_rad_s')),
-        flipper_types=raw.get('flipper_types', {}),
+            mu_pa=tuple(membrane['mu_pa']), alpha=tuple(membrane['alpha']),
+            thickness_m=membrane['thickness_m'], unit_width_m=membrane['unit_width_m'],
+            design_end_force_n=tuple(membrane['design_end_force_n'])),
+        water=Water(**raw['water']),
+        body=Body(**raw['body']),
+        rated_torque_nm=servo['rated_torque_nm'], servo_speed_rad_s=servo['speed_rad_s'],
+        flipper_types=raw['flipper_types'],
     )
+
+
+def _check_cross_fields(path: Path, raw: dict) -> None:
+    low, high = raw['servo_range_rad']
+    if low >= high:
+        raise GeometryError(f'{path}: servo_range_rad: min {low} must be < max {high}')
+    membrane = raw['membrane']
+    if len(membrane['mu_pa']) != len(membrane['alpha']):
+        raise GeometryError(f'{path}: membrane.mu_pa and membrane.alpha must have one length '
+                            '(the Ogden order)')
+
+
+def _check_model_runs(path: Path, geometry: Geometry) -> None:
+    """Evaluate the model across the servo range: values that load must also estimate."""
+    from flipper_control.model.estimate import estimate_pair  # estimate imports this module
+    try:
+        for servo in (geometry.servo_min, (geometry.servo_min + geometry.servo_max) / 2,
+                      geometry.servo_max):
+            estimate_pair(geometry, (servo, servo), (5.0, -5.0), 0.0)
+    except (ModelError, ValueError, ArithmeticError) as error:
+        raise GeometryError(f'{path}: the model cannot use these values: {error}') from error
 
 
 def load_geometry(path: str | Path | None = None) -> Geometry:
     """Load and validate a geometry file (default: config/flipper_geometry.yaml)."""
     path = Path(path) if path else config_dir() / DEFAULT_GEOMETRY_FILE
-    raw = read_yaml(path, GeometryError, 'geometry file')
-    if not isinstance(raw, dict):
-        raise GeometryError(f'{path}: expected a mapping at the top level')
-    try:
-        return _build(path, raw)
-    except TypeError as error:
-        raise GeometryError(f'{path}: unexpected or missing key: {error}') from error
+    raw = read_yaml(path, GeometryError, 'geometry file', schema='flipper_geometry')
+    _check_cross_fields(path, raw)
+    geometry = _build(raw)
+    _check_model_runs(path, geometry)
+    return geometry

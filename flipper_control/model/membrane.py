@@ -17,10 +17,12 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
 from flipper_control.model.area import tip_gaps
+from flipper_control.model.errors import ModelError
 from flipper_control.model.geometry import Geometry
 from flipper_control.model.kinematics import checked_servo
 
 _TORQUE_STEP_RAD = 1e-5
+MAX_STRETCH = 100.0   # the design-stretch search bound; silicone tears long before
 
 
 def nominal_stress(geometry: Geometry, stretch: ArrayLike) -> NDArray:
@@ -40,8 +42,13 @@ def _section(geometry: Geometry) -> float:
 def design_stretch(geometry: Geometry) -> NDArray:
     """Stretch at which each sub-flipper carries its design end force (scipy brentq, cached)."""
     targets = np.asarray(geometry.membrane.design_end_force_n) / _section(geometry)
+    strongest = float(nominal_stress(geometry, MAX_STRETCH))
+    if not np.isfinite(strongest) or strongest < targets.max():
+        raise ModelError(f'the membrane (mu_pa, alpha) carries at most {strongest:.3g} Pa at '
+                         f'a stretch of {MAX_STRETCH:g}; design_end_force_n needs '
+                         f'{targets.max():.3g} Pa')
     stretch = np.array([brentq(lambda lam, t=t: float(nominal_stress(geometry, lam)) - t,
-                               1.0, 100.0, xtol=1e-12) for t in targets])
+                               1.0, MAX_STRETCH, xtol=1e-12) for t in targets])
     stretch.setflags(write=False)   # cached: callers share this array
     return stretch
 

@@ -17,6 +17,8 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 import yaml
 
+from flipper_control.yaml_file import yaml_problem
+
 
 def describe(description: str, read_only: bool = False, float_range: tuple | None = None,
              int_range: tuple | None = None) -> ParameterDescriptor:
@@ -91,11 +93,7 @@ def check_params_files(argv: list[str]) -> None:
         except OSError as error:
             raise ConfigurationError(f'params file {path}: {error.strerror}') from error
         except yaml.YAMLError as error:
-            mark = getattr(error, 'problem_mark', None)
-            where = f' (line {mark.line + 1})' if mark else ''
-            problem = getattr(error, 'problem', None) or 'syntax error'
-            raise ConfigurationError(f'params file {path}: not valid YAML{where}: '
-                                     f'{problem}') from error
+            raise ConfigurationError(f'params file {path}: {yaml_problem(error)}') from error
         if not isinstance(content, dict) or not all(
                 isinstance(v, dict) and isinstance(v.get('ros__parameters'), dict)
                 for v in content.values()):
