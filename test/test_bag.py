@@ -259,3 +259,17 @@ def test_flipper_bag_errors_are_one_line(tmp_path, args):
     result = _flipper_bag(*(a.format(**values) for a in args))
     assert result.returncode == 2 and result.stderr.startswith('flipper_bag: error: ')
     assert result.stderr.count('\n') == 1
+
+
+def test_drop_count_from_one_publishers_sequence_gaps_and_only_then():
+    from flipper_control.nodes.recorder import TopicCounter
+    counter = TopicCounter()
+    counter.saw_publishers([[1] * 16])
+    for sequence in (1, 2, 5, 6):
+        counter.saw(sequence)
+    assert counter.countable and counter.dropped == 2
+    counter.saw(3)   # backwards: another publisher (or a restart) is interleaved
+    assert not counter.countable and 'drops not counted' in counter.report()
+    other = TopicCounter()
+    other.saw_publishers([[1] * 16, [2] * 16])
+    assert not other.countable

@@ -155,6 +155,25 @@ def test_recorder_picks_up_new_topics_and_exits_cleanly_on_sigterm(ros_node, tmp
     assert not BagReader(bag).report.recovered
 
 
+def test_drops_are_not_guessed_on_a_topic_a_second_publisher_joins(ros_node, tmp_path):
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    first = ros_node.create_publisher(String, 'shared', reliable)
+    recorder = NodeProcess([executable('recorder'), '--ros-args', '-p',
+                            f'output:={tmp_path / "b"}', '-p', 'topics:=[/shared]', '-p',
+                            'discovery_period_s:=0.2'])
+    spin_until(ros_node, lambda: first.get_subscription_count() > 0, 30.0, 'the recorder')
+    second = ros_node.create_publisher(String, 'shared', reliable)   # joins later, as on /rosout
+    spin_until(ros_node, lambda: second.get_subscription_count() > 0, 10.0, 'second matched')
+    for index in range(200):   # interleaved: the sequence numbers jump forward and back
+        (first if index % 2 else second).publish(String(data=str(index)))
+    end = time.monotonic() + 1.0
+    spin_until(ros_node, lambda: time.monotonic() > end, 2.0)
+    assert recorder.stop() == 0
+    summary = next(line for line in recorder.output().splitlines() if '/shared:' in line)
+    assert 'drops not counted (2 publishers' in summary, recorder.output()
+
+
 def test_replay_of_a_missing_or_corrupt_bag_is_one_line(tmp_path):
     import subprocess
     bad = tmp_path / 'bad.mcap'

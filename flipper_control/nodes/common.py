@@ -101,7 +101,7 @@ def check_params_files(argv: list[str]) -> None:
                                      f'{{ros__parameters: {{...}}}} mappings')
 
 
-SPIN_PERIOD_S = 0.1   # the longest a SIGINT or SIGTERM waits for the spin loop to notice it
+SPIN_PERIOD_S = 0.1   # the executor's wait; a stop signal wakes it at once (_wake_on_signal)
 SUPERVISOR_PID_ENV = 'FLIPPER_SUPERVISOR_PID'   # set by bringup for its children
 PR_SET_PDEATHSIG = 1   # linux/prctl.h
 
@@ -119,6 +119,25 @@ def die_with_supervisor() -> None:
         os.kill(os.getpid(), signal.SIGTERM)
 
 
+def _install_stop_signals(stop: threading.Event) -> int:
+    """SIGINT/SIGTERM set stop; return a pipe's read end the C-level handler writes at once."""
+    read_end, write_end = os.pipe()
+    os.set_blocking(write_end, False)
+    signal.set_wakeup_fd(write_end)
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, lambda *_: stop.set())
+    return read_end
+
+
+def _wake_on_signal(read_end: int, stop: threading.Event, guard) -> None:
+    """Python runs a handler only once the executor's wait returns: wake it from a thread."""
+    def watch() -> None:
+        os.read(read_end, 1)
+        stop.set()
+        guard.trigger()
+    threading.Thread(target=watch, name='stop-signal', daemon=True).start()
+
+
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Spin a node in the Jazzy form; a bad configuration exits 2 with one line."""
     prefer_udp_transport()
@@ -133,14 +152,14 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
         print(f'error: cannot start: {_one_line(error)}', file=sys.stderr)
         return 2
     stop = threading.Event()
-    for number in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(number, lambda *_: stop.set())
+    wakeup = _install_stop_signals(stop)
     die_with_supervisor()
     node = executor = None
     try:
         node = factory()
         executor = _executor(node)
         executor.add_node(node)
+        _wake_on_signal(wakeup, stop, node.create_guard_condition(lambda: None))
         until = getattr(node, 'done', None)   # a node that ends by itself sets this Event
         while rclpy.ok() and not stop.is_set() and not (until is not None and until.is_set()):
             executor.spin_once(timeout_sec=SPIN_PERIOD_S)

@@ -44,20 +44,40 @@ def is_hidden(topic: str) -> bool:
 
 
 class TopicCounter:
-    """Received and written counts, and drops seen as gaps in publication sequence numbers."""
+    """Received and written counts, and drops seen as gaps in publication sequence numbers.
+
+    rclpy gives no publisher id per message, so gaps mean drops only while one publisher
+    has ever been seen on the topic: a second publisher (by endpoint GID, at discovery) or a
+    sequence number going backwards ends the count for good, and the report says so.
+    """
 
     def __init__(self) -> None:
         self.received = 0
         self.written = 0
         self.dropped = 0
+        self.publishers: set[bytes] = set()
+        self.countable = True
         self.last_sequence: int | None = None
 
-    def saw(self, sequence: int | None, single_publisher: bool) -> None:
+    def saw_publishers(self, gids) -> None:
+        self.publishers.update(bytes(gid) for gid in gids)
+        self.countable = self.countable and len(self.publishers) <= 1
+
+    def saw(self, sequence: int | None) -> None:
         self.received += 1
-        if sequence and single_publisher and self.last_sequence is not None \
-                and sequence > self.last_sequence + 1:
+        if not sequence:
+            return
+        if self.last_sequence is not None and sequence <= self.last_sequence:
+            self.countable = False
+        elif self.countable and self.last_sequence is not None:
             self.dropped += sequence - self.last_sequence - 1
         self.last_sequence = sequence
+
+    def report(self) -> str:
+        drops = (f'dropped {self.dropped}' if self.countable else
+                 f'drops not counted ({len(self.publishers)} publishers; rclpy gives no '
+                 'publisher id per message)')
+        return f'received {self.received}, written {self.written}, {drops}'
 
 
 class Recorder(Node):
@@ -102,7 +122,11 @@ class Recorder(Node):
 
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
-            if topic in self.subscriptions_by_topic or topic in self.skipped:
+            if topic in self.subscriptions_by_topic:
+                self.counters[topic].saw_publishers(
+                    info.endpoint_gid for info in self.get_publishers_info_by_topic(topic))
+                continue
+            if topic in self.skipped:
                 continue
             if self.wanted is not None and topic not in self.wanted:
                 continue
@@ -129,10 +153,10 @@ class Recorder(Node):
             self.get_logger().warn(f'skipping {topic}: {error}')
             return
         counter = self.counters.setdefault(topic, TopicCounter())
-        single = len(publishers) == 1
+        counter.saw_publishers(info.endpoint_gid for info in publishers)
 
         def record(data: bytes, info: dict) -> None:
-            counter.saw(info.get('publication_sequence_number'), single)
+            counter.saw(info.get('publication_sequence_number'))
             self.writer.write(topic, data, self.get_clock().now().nanoseconds,
                               info.get('source_timestamp') or None)
             counter.written += 1
@@ -153,8 +177,8 @@ class Recorder(Node):
     def finish(self) -> None:
         """Write the summary and metadata, then report per topic (also on SIGINT/SIGTERM)."""
         folder = self.writer.close()
-        lines = [f'{topic}: received {c.received}, written {c.written}, dropped {c.dropped}'
-                 for topic, c in sorted(self.counters.items())]
+        lines = [f'{topic}: {counter.report()}'
+                 for topic, counter in sorted(self.counters.items())]
         self.get_logger().info(f'bag closed: {folder.resolve()}\n  ' + '\n  '.join(lines))
 
 

@@ -120,7 +120,7 @@ class Supervisor:
                 except subprocess.TimeoutExpired:
                     child.process.kill()
                     codes[child.name] = child.process.wait()
-            if running:
+            if running and group == ('servo_driver',):
                 time.sleep(STOP_SETTLE_S)
         return codes
 
