@@ -14,7 +14,7 @@ import yaml
 from flipper_control.bag.definitions import full_definition, SEPARATOR
 from flipper_control.bag.errors import BagError, BagReadError, DefinitionError
 from flipper_control.bag.qos import qos_entry
-from flipper_control.bag.reader import BagReader, message_class
+from flipper_control.bag.reader import BagReader, message_class, ros_messages
 from flipper_control.bag.writer import BagWriter
 
 pytestmark = pytest.mark.unit
@@ -273,3 +273,52 @@ def test_drop_count_from_one_publishers_sequence_gaps_and_only_then():
     other = TopicCounter()
     other.saw_publishers([[1] * 16, [2] * 16])
     assert not other.countable
+
+
+def _estimate_bag(folder: Path, count: int) -> Path:
+    """Write a bag like a run's: estimates at 500 Hz in small zstd chunks."""
+    from flipper_interfaces_msgs.msg import FlipperEstimate
+    writer = BagWriter(folder, 'zstd', chunk_size=4096)
+    writer.add_topic('/flipper/estimate', 'flipper_interfaces_msgs/msg/FlipperEstimate')
+    for i in range(count):
+        writer.write('/flipper/estimate', serialize_message(FlipperEstimate(
+            total_thrust=0.001 * i)), 1_000_000_000 + i * 2_000_000)
+    return next(writer.close().glob('*.mcap'))
+
+
+@pytest.mark.parametrize('fraction', [0.1, 0.5, 0.999])
+def test_a_cut_bag_is_read_to_its_last_complete_record_and_the_loss_said(tmp_path, fraction):
+    whole = _estimate_bag(tmp_path / 'bag', 2000)
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(whole.read_bytes()[:int(whole.stat().st_size * fraction)])
+    reader = BagReader(cut)
+    thrusts = [m.total_thrust for _, m in ros_messages(reader)]
+    assert thrusts == pytest.approx([0.001 * i for i in range(len(thrusts))])   # a prefix
+    assert len(thrusts) >= 2000 * fraction - 200
+    [damage] = reader.report.recovered
+    assert 'lost the rest of the file' in damage.describe()
+    info = _flipper_bag('info', str(cut))
+    assert info.returncode == 0 and f'messages: {len(thrusts)}' in info.stdout, info.stderr
+    assert 'damaged: ' in info.stderr and 'Traceback' not in info.stderr
+
+
+def test_a_damaged_chunk_is_skipped_its_span_said_and_the_rest_read(tmp_path):
+    whole = _estimate_bag(tmp_path / 'bag', 2000)
+    with whole.open('rb') as handle:
+        chunks = make_reader(handle).get_summary().chunk_indexes
+    middle = chunks[len(chunks) // 2]
+    data = bytearray(whole.read_bytes())
+    data[middle.chunk_start_offset + middle.chunk_length - 20] ^= 0xFF   # inside its data
+    damaged = tmp_path / 'damaged.mcap'
+    damaged.write_bytes(bytes(data))
+    reader = BagReader(damaged)
+    times = [m.log_time_ns for m in reader.messages()]
+    [damage] = reader.report.recovered
+    assert damage.offset == middle.chunk_start_offset and 'one chunk' in damage.lost
+    lost = 2000 - len(times)
+    assert 0 < lost < 200 and times == sorted(times)
+    assert not any(middle.message_start_time <= t <= middle.message_end_time for t in times)
+    export = _flipper_bag('export', str(damaged), '--topic', '/flipper/estimate', '--csv',
+                          str(tmp_path / 'e.csv'))
+    assert export.returncode == 0 and f'wrote {len(times)} rows' in export.stdout
+    assert 'damaged: ' in export.stderr

@@ -186,6 +186,25 @@ def test_replay_of_a_missing_or_corrupt_bag_is_one_line(tmp_path):
         assert message in result.stderr and result.stderr.count('\n') == 1
 
 
+def test_replay_of_a_damaged_bag_plays_the_rest_says_what_was_lost_and_ends(tmp_path):
+    import subprocess
+
+    from test_bag import _estimate_bag
+    whole = _estimate_bag(tmp_path / 'bag', 2000)
+    data = bytearray(whole.read_bytes())
+    data[len(data) // 2] ^= 0xFF                      # inside a compressed chunk
+    damaged = tmp_path / 'damaged.mcap'
+    damaged.write_bytes(bytes(data[:int(len(data) * 0.9)]))   # and cut, as a killed writer
+    result = subprocess.run([executable('replay'), '--ros-args', '-p', f'bag:={damaged}', '-p',
+                             'rate:=100.0', '-p', 'delay_s:=0.0'],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert 'lost one chunk' in result.stderr and 'lost the rest of the file' in result.stderr
+    assert 'Traceback' not in result.stderr
+    published = int(result.stderr.split('replay finished: ')[1].split()[0])
+    assert 1500 < published < 2000   # all but one chunk and the cut tail
+
+
 def test_unknown_schema_is_skipped_with_a_warning(ros_node, tmp_path):
     from mcap.writer import Writer
     from std_msgs.msg import String as StdString

@@ -1,7 +1,10 @@
 """Read MCAP bags (one file or a rosbag2 split folder) with topic and time filters.
 
-A truncated file (writer killed) is read up to its last complete chunk and reported; a
-corrupt or non-MCAP file raises BagReadError naming the file and the byte offset.
+Damage is survived, reported and never guessed at: a truncated file (writer killed) is read
+up to its last complete record; in a file with a summary each chunk is read on its own,
+CRC-checked, and a damaged chunk is skipped (its time span reported) while the rest is
+read. A file with nothing readable, or not MCAP at all, raises BagReadError naming the file
+and the byte offset.
 """
 
 from collections.abc import Iterator
@@ -9,16 +12,23 @@ from dataclasses import dataclass, field
 import importlib
 from pathlib import Path
 import re
+import struct
 
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap.records import Channel, Message, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Chunk, Message, Schema
+from mcap.stream_reader import breakup_chunk, StreamReader
+import zstandard
 
 from flipper_control.bag.errors import BagError, BagReadError
 from flipper_control.bag.qos import parse_offered_qos, QosDict
 
 MAGIC = b'\x89MCAP0\r\n'
+CHUNK_RECORD_PREFIX = 1 + 8   # opcode, record length: ChunkIndex.chunk_start_offset points here
+# What mcap and its decompressors raise on damaged bytes (zstd and lz4 raise their own).
+DAMAGE = (McapError, ValueError, OSError, EOFError, KeyError, IndexError, struct.error,
+          zstandard.ZstdError, RuntimeError)
 _INDEX = re.compile(r'_(\d+)\.mcap$')
 
 
@@ -33,12 +43,17 @@ class BagMessage:
 
 @dataclass
 class Recovery:
-    """A file that ended early: how many messages were read and where it stopped."""
+    """Damage survived: where, why, and what was lost (the rest of a file, or one chunk)."""
 
     path: Path
-    messages: int
+    messages: int    # read from this file before the damage
     offset: int
     reason: str
+    lost: str = 'the rest of the file'
+
+    def describe(self) -> str:
+        return (f'{self.path}: damaged at offset {self.offset} ({self.reason}); lost '
+                f'{self.lost}; {self.messages} messages read before it')
 
 
 @dataclass
@@ -62,11 +77,11 @@ def bag_files(path: str | Path) -> list[Path]:
 
 
 def _summary(path: Path):
-    """Read the file's MCAP summary; None for a file without one (cut short)."""
+    """Read the file's MCAP summary; None for a file without a usable one (cut, damaged)."""
     with path.open('rb') as handle:
         try:
             return make_reader(handle).get_summary()
-        except (McapError, ValueError, OSError, EOFError, KeyError):
+        except DAMAGE:
             return None
 
 
@@ -129,52 +144,91 @@ class BagReader:
             yield from self._file_messages(path, topics, start_ns, end_ns)
 
     def _file_messages(self, path: Path, topics, start_ns, end_ns) -> Iterator[BagMessage]:
+        summary = _summary(path)
+        if summary is None or not summary.chunk_indexes:
+            yield from self._stream_messages(path, topics, start_ns, end_ns)
+            return
         with path.open('rb') as handle:
-            reader = make_reader(handle)
+            yield from self._chunk_messages(path, handle, summary, topics, start_ns, end_ns)
+
+    def _chunk_messages(self, path: Path, handle, summary, topics, start_ns,
+                        end_ns) -> Iterator[BagMessage]:
+        """Chunk by chunk in start-time order, each CRC-checked; a damaged one is skipped."""
+        count = 0
+        for index in sorted(summary.chunk_indexes,
+                            key=lambda c: (c.message_start_time, c.chunk_start_offset)):
+            if (end_ns is not None and index.message_start_time >= end_ns) or (
+                    start_ns is not None and index.message_end_time < start_ns):
+                continue
             try:
-                summary = reader.get_summary()   # None or an error: no usable footer
-            except (McapError, ValueError, OSError, EOFError, KeyError):
-                summary = None
-            if summary is None:
-                yield from self._stream_messages(path, topics, start_ns, end_ns)
-                return
-            try:
-                for schema, channel, message in reader.iter_messages(
-                        topics=list(topics) if topics else None, starting_at=start_ns,
-                        ending_before=end_ns):
-                    yield BagMessage(channel.topic, schema.name if schema else '',
-                                     message.log_time, message.publish_time, message.data)
-            except (McapError, ValueError, OSError, EOFError, KeyError) as error:
-                raise BagReadError(f'{path}: corrupt MCAP near offset {handle.tell()}: '
-                                   f'{type(error).__name__}: {error}') from error
+                handle.seek(index.chunk_start_offset + CHUNK_RECORD_PREFIX)
+                records = breakup_chunk(Chunk.read(ReadDataStream(handle)), validate_crc=True)
+            except DAMAGE as error:
+                self._chunk_lost(path, count, index.chunk_start_offset, error, index)
+                continue
+            for record in sorted((r for r in records if isinstance(r, Message)),
+                                 key=lambda r: r.log_time):
+                channel = summary.channels.get(record.channel_id)
+                if channel is None or not _wanted(channel.topic, record.log_time, topics,
+                                                  start_ns, end_ns):
+                    continue
+                count += 1
+                schema = summary.schemas.get(channel.schema_id)
+                yield BagMessage(channel.topic, schema.name if schema else '', record.log_time,
+                                 record.publish_time, record.data)
 
     def _stream_messages(self, path: Path, topics, start_ns, end_ns) -> Iterator[BagMessage]:
-        """Record by record from the start, up to the first damage (a killed writer)."""
+        """Read record by record from the start (a file without a summary).
+
+        A damaged chunk is skipped; a cut file is read up to its last complete record.
+        """
         schemas: dict[int, Schema] = {}
         channels: dict[int, Channel] = {}
         count, handle = 0, path.open('rb')
         try:
-            for record in StreamReader(handle, skip_magic=False).records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                elif isinstance(record, Message) and record.channel_id in channels:
-                    channel = channels[record.channel_id]
-                    count += 1
-                    if _wanted(channel.topic, record.log_time, topics, start_ns, end_ns):
-                        schema = schemas.get(channel.schema_id)
-                        yield BagMessage(channel.topic, schema.name if schema else '',
-                                         record.log_time, record.publish_time, record.data)
-        except (McapError, ValueError, OSError, EOFError, KeyError) as error:
+            for record in StreamReader(handle, skip_magic=False, emit_chunks=True).records:
+                for inner in self._unchunked(path, record, handle.tell(), count):
+                    if isinstance(inner, Schema):
+                        schemas[inner.id] = inner
+                    elif isinstance(inner, Channel):
+                        channels[inner.id] = inner
+                    elif isinstance(inner, Message) and inner.channel_id in channels:
+                        channel = channels[inner.channel_id]
+                        count += 1
+                        if _wanted(channel.topic, inner.log_time, topics, start_ns, end_ns):
+                            schema = schemas.get(channel.schema_id)
+                            yield BagMessage(channel.topic, schema.name if schema else '',
+                                             inner.log_time, inner.publish_time, inner.data)
+        except DAMAGE as error:
             offset = handle.tell()
-            if count == 0:
+            if count == 0 and not self.report.recovered:
                 raise BagReadError(f'{path}: corrupt MCAP at offset {offset}: '
-                                   f'{type(error).__name__}: {error}') from error
-            self.report.recovered.append(Recovery(path, count, offset, str(error) or
-                                                  type(error).__name__))
+                                   f'{_reason(error)}') from error
+            self.report.recovered.append(Recovery(path, count, offset, _reason(error)))
         finally:
             handle.close()
+
+    def _unchunked(self, path: Path, record, offset: int, count: int) -> list:
+        """Return a chunk's records (CRC-checked), [] for a damaged one; others as they are."""
+        if not isinstance(record, Chunk):
+            return [record]
+        try:
+            return breakup_chunk(record, validate_crc=True)
+        except DAMAGE as error:
+            self._chunk_lost(path, count, offset, error, record)
+            return []
+
+    def _chunk_lost(self, path: Path, count: int, offset: int, error: Exception,
+                    times) -> None:
+        """Report a skipped chunk; times has message_start_time / message_end_time (ns)."""
+        span = (times.message_end_time - times.message_start_time) / 1e9
+        self.report.recovered.append(Recovery(
+            path, count, offset, _reason(error), f'one chunk of {span:.3f} s (log time '
+            f'{times.message_start_time} to {times.message_end_time} ns)'))
+
+
+def _reason(error: Exception) -> str:
+    return f'{type(error).__name__}: {error}' if str(error) else type(error).__name__
 
 
 def ros_messages(reader: BagReader, topics: set[str] | None = None,

@@ -59,6 +59,7 @@ class Replay(Node):
                 self._publisher(topic, type_name, qos.get(topic, []))
         self._stop = threading.Event()
         self.done = threading.Event()
+        self.exit_code = 0
         self._thread = threading.Thread(target=self._play, daemon=True)
         self._thread.start()
 
@@ -87,16 +88,27 @@ class Replay(Node):
         return self.publishers_by_topic[topic]
 
     def _play(self) -> None:
-        self._stop.wait(self.get_parameter('delay_s').value)   # discovery
-        rate = self.get_parameter('rate').value
-        loop = self.get_parameter('loop').value
-        while not self._stop.is_set():
-            self._play_once(rate)
-            if not loop:
-                break
+        try:
+            self._stop.wait(self.get_parameter('delay_s').value)   # discovery
+            rate = self.get_parameter('rate').value
+            loop = self.get_parameter('loop').value
+            while not self._stop.is_set():
+                self._play_once(rate)
+                if not loop:
+                    break
+        except BagError as error:   # damage beyond what the reader can skip: stop, say why
+            self.exit_code = 1
+            self.get_logger().error(f'replay stopped: {error}')
+        finally:
+            self._report()
+            self.done.set()
+
+    def _report(self) -> None:
+        for recovery in self.reader.report.recovered:
+            self.get_logger().warn(f'damaged bag: {recovery.describe()}')
+        self.reader.report.recovered.clear()   # a loop reports each damage once
         self.get_logger().info(f'replay finished: {self.published} messages published'
                                + (f', skipped {self.skipped}' if self.skipped else ''))
-        self.done.set()
 
     def _play_once(self, rate: float) -> None:
         wall_start = time.monotonic()

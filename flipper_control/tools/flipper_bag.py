@@ -41,10 +41,14 @@ def info(path: str) -> int:
         gaps = int(np.sum(intervals > GAP_FACTOR * np.median(intervals))) if len(
             intervals) else 0
         print(f'  {topic:<28} {types[topic]:<44} {len(times):>7} {rate:>9.1f} {gaps:>5}')
-    for recovery in reader.report.recovered:
-        print(f'recovered: {recovery.path} ended early at offset {recovery.offset}; '
-              f'{recovery.messages} messages read ({recovery.reason})')
+    _say_damage(reader)
     return 0
+
+
+def _say_damage(reader: BagReader) -> None:
+    """Say what a damaged bag lost (on stderr for export and plot, whose stdout is data)."""
+    for recovery in reader.report.recovered:
+        print(f'damaged: {recovery.describe()}', file=sys.stderr)
 
 
 def _flatten(message, prefix: str = '') -> dict:
@@ -67,6 +71,7 @@ def export(path: str, topic: str, out: str) -> int:
     for count, (message, decoded) in enumerate(ros_messages(reader, {topic}), 1):
         rows.append({'log_time_ns': message.log_time_ns, **_flatten(decoded)})
         _progress(count)
+    _say_damage(reader)
     if reader.report.unknown_types:
         raise BagError(f'{topic}: type(s) {sorted(reader.report.unknown_types)} not installed')
     if not rows:
@@ -82,13 +87,15 @@ def export(path: str, topic: str, out: str) -> int:
 def plot(path: str, out: str) -> int:
     wanted = {'/flipper/estimate', '/flipper/gait_state'}
     estimates, phases, start = [], [], None
-    for message, decoded in ros_messages(BagReader(path), wanted):
+    reader = BagReader(path)
+    for message, decoded in ros_messages(reader, wanted):
         start = message.log_time_ns if start is None else start
         t = (message.log_time_ns - start) / 1e9
         if message.topic == '/flipper/gait_state':
             phases.append((t, decoded.phase))
         else:
             estimates.append(estimate_row(t, decoded))
+    _say_damage(reader)
     if not estimates:
         raise BagError(f'{path}: no /flipper/estimate messages to plot')
     figure = plot_estimates(Path(out), estimates, phases, f'bag {Path(path).name}', 'bag.png')
