@@ -234,7 +234,7 @@ def test_configure_fails_cleanly_on_a_bad_calibration(tmp_path):
     with NodeProcess([executable('servo_driver'), '--ros-args', '-p', f'calibration_file:={bad}',
                       '-p', 'autostart:=true']) as driver:
         _wait_for_output(driver, 'configure failed')
-        assert 'missing joint(s)' in driver.output() and str(bad) in driver.output()
+        assert f"{bad}: joints: 'left_spread' is a required property" in driver.output()
 
 
 def test_bad_runtime_parameter_change_is_rejected_with_a_reason(rig):

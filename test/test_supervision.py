@@ -50,7 +50,8 @@ def _alive(pid: int) -> bool:
 
 
 def _wait_exit(process: NodeProcess, ros_node, timeout: float) -> int:
-    spin_until(ros_node, lambda: process.process.poll() is not None, timeout, 'bringup to exit')
+    spin_until(ros_node, lambda: process.process.poll() is not None, timeout,
+               f'bringup to exit; its output so far: {process.output()}')
     return process.process.returncode
 
 

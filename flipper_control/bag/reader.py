@@ -28,7 +28,10 @@ MAGIC = b'\x89MCAP0\r\n'
 CHUNK_RECORD_PREFIX = 1 + 8   # opcode, record length: ChunkIndex.chunk_start_offset points here
 # What mcap and its decompressors raise on damaged bytes (zstd and lz4 raise their own).
 DAMAGE = (McapError, ValueError, OSError, EOFError, KeyError, IndexError, struct.error,
-          zstandard.ZstdError, RuntimeError)
+          zstandard.ZstdError, RuntimeError, OverflowError, MemoryError)
+# A record or chunk claiming more is damage, not data: never allocate what a flipped length
+# asks for (rosbag2 chunks are 768 KiB by default; ours 64 KiB).
+MAX_RECORD_BYTES = 1 << 30
 _INDEX = re.compile(r'_(\d+)\.mcap$')
 
 
@@ -162,7 +165,7 @@ class BagReader:
                 continue
             try:
                 handle.seek(index.chunk_start_offset + CHUNK_RECORD_PREFIX)
-                records = breakup_chunk(Chunk.read(ReadDataStream(handle)), validate_crc=True)
+                records = _chunk_records(Chunk.read(ReadDataStream(handle)))
             except DAMAGE as error:
                 self._chunk_lost(path, count, index.chunk_start_offset, error, index)
                 continue
@@ -186,7 +189,8 @@ class BagReader:
         channels: dict[int, Channel] = {}
         count, handle = 0, path.open('rb')
         try:
-            for record in StreamReader(handle, skip_magic=False, emit_chunks=True).records:
+            for record in StreamReader(handle, skip_magic=False, emit_chunks=True,
+                                       record_size_limit=MAX_RECORD_BYTES).records:
                 for inner in self._unchunked(path, record, handle.tell(), count):
                     if isinstance(inner, Schema):
                         schemas[inner.id] = inner
@@ -213,7 +217,7 @@ class BagReader:
         if not isinstance(record, Chunk):
             return [record]
         try:
-            return breakup_chunk(record, validate_crc=True)
+            return _chunk_records(record)
         except DAMAGE as error:
             self._chunk_lost(path, count, offset, error, record)
             return []
@@ -225,6 +229,13 @@ class BagReader:
         self.report.recovered.append(Recovery(
             path, count, offset, _reason(error), f'one chunk of {span:.3f} s (log time '
             f'{times.message_start_time} to {times.message_end_time} ns)'))
+
+
+def _chunk_records(chunk: Chunk) -> list:
+    """Decompress and CRC-check a chunk; a size beyond MAX_RECORD_BYTES is damage."""
+    if chunk.uncompressed_size > MAX_RECORD_BYTES:
+        raise McapError(f'chunk claims {chunk.uncompressed_size} bytes uncompressed')
+    return breakup_chunk(chunk, validate_crc=True)
 
 
 def _reason(error: Exception) -> str:

@@ -37,6 +37,8 @@ LATENCY_WINDOW = 2000
 # Accepted commands not yet written (the I/O thread was busy): each gets its own frame, in
 # order, so none is lost; beyond this many, the oldest are dropped and counted.
 MAX_QUEUED_COMMANDS = 16
+FEEDBACK_REPLY_LENGTH = (len(JOINTS) * REPLY_LENGTH[Command.GET_POSITION]
+                         + REPLY_LENGTH[Command.GET_ERRORS])   # 4 positions, then the errors
 
 
 class DriverState(Enum):
@@ -103,8 +105,7 @@ class DriverCore:
         frames = [Frame(Command.GET_POSITION, c, (), config.device) for c in calibration.channels]
         frames.append(Frame(Command.GET_ERRORS, 0, (), config.device))
         self._feedback_query = (b''.join(encode(f, config.crc) for f in frames),
-                                REPLY_LENGTH[Command.GET_POSITION] * len(JOINTS)
-                                + REPLY_LENGTH[Command.GET_ERRORS])
+                                FEEDBACK_REPLY_LENGTH)
         self.latencies_ms: deque[float] = deque(maxlen=LATENCY_WINDOW)
         self.active = False
         self.estopped = False
@@ -285,6 +286,9 @@ class DriverCore:
     def feedback_reply(self, reply: bytes, now: float) -> dict[str, float] | None:
         """Validate a feedback reply; return joint angles (NaN = no pulses) or None."""
         size = REPLY_LENGTH[Command.GET_POSITION]
+        if len(reply) != FEEDBACK_REPLY_LENGTH:
+            self.invalid_reply(now)
+            return None
         positions = [decode_u16(reply[i * size:(i + 1) * size]) for i in range(len(JOINTS))]
         errors = decode_u16(reply[len(JOINTS) * size:])
         if errors & ~VALID_ERROR_BITS or not all(

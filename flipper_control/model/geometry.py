@@ -4,6 +4,8 @@ from dataclasses import dataclass, field
 import os
 from pathlib import Path
 
+import numpy as np
+
 from flipper_control.model.errors import GeometryError, ModelError
 from flipper_control.yaml_file import read_yaml
 
@@ -119,9 +121,12 @@ def _check_model_runs(path: Path, geometry: Geometry) -> None:
     """Evaluate the model across the servo range: values that load must also estimate."""
     from flipper_control.model.estimate import estimate_pair  # estimate imports this module
     try:
-        for servo in (geometry.servo_min, (geometry.servo_min + geometry.servo_max) / 2,
-                      geometry.servo_max):
-            estimate_pair(geometry, (servo, servo), (5.0, -5.0), 0.0)
+        with np.errstate(all='raise'):   # an inf or NaN on the way is a FloatingPointError
+            for servo in (geometry.servo_min, (geometry.servo_min + geometry.servo_max) / 2,
+                          geometry.servo_max):
+                pair = estimate_pair(geometry, (servo, servo), (5.0, -5.0), 0.0)
+                if not np.isfinite(pair.net_force):
+                    raise ModelError(f'net force {pair.net_force} at servo {servo:.3f} rad')
     except (ModelError, ValueError, ArithmeticError) as error:
         raise GeometryError(f'{path}: the model cannot use these values: {error}') from error
 

@@ -17,6 +17,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 import yaml
 
+from flipper_control.nodes import STOP_REQUESTED
 from flipper_control.yaml_file import yaml_problem
 
 
@@ -151,7 +152,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     except RCLError as error:   # e.g. a params file that is not valid YAML
         print(f'error: cannot start: {_one_line(error)}', file=sys.stderr)
         return 2
-    stop = threading.Event()
+    stop = STOP_REQUESTED   # may be set already: a signal during the imports
     wakeup = _install_stop_signals(stop)
     die_with_supervisor()
     node = executor = None

@@ -2,7 +2,9 @@
 
 One OS process per node (each with its SingleThreadedExecutor; see docs/operating.md for why),
 started in their own session so a Ctrl-C reaches bringup first and the stop runs in a safe
-order: gait_phase and estimator, then servo_driver (which parks the servos), then the mock.
+order: gait, estimator, recorder and servo_driver (which parks the servos), then the mock.
+It also supervises: arguments checked first, a dead or stalled child reported and the set
+stopped, children that die with it (docs/operating.md).
 """
 
 import argparse
@@ -71,7 +73,9 @@ def children(args: argparse.Namespace, run_dir: Path) -> list[Child]:
 class Supervisor:
     """Start children, notice one dying, stop them all in the safe order."""
 
-    STOP_ORDER = (('gait_phase', 'estimator', 'recorder'), ('servo_driver',), ('mock_hardware',))
+    # The driver stops with the gait: once it takes the signal it takes no command, parks,
+    # then stops pulses. The mock goes last, after it has shown the parked pose.
+    STOP_ORDER = (('gait_phase', 'estimator', 'recorder', 'servo_driver'), ('mock_hardware',))
 
     def __init__(self, members: list[Child], log_dir: Path) -> None:
         self.members = members
@@ -120,7 +124,7 @@ class Supervisor:
                 except subprocess.TimeoutExpired:
                     child.process.kill()
                     codes[child.name] = child.process.wait()
-            if running and group == ('servo_driver',):
+            if running and 'servo_driver' in group:
                 time.sleep(STOP_SETTLE_S)
         return codes
 
