@@ -604,6 +604,7 @@ def run(surfaces: list[str], cases: int, ros_cases: int) -> list[Outcome]:
     plain = plain_surfaces(cases)
     for name in [s for s in surfaces if s in plain]:
         outcomes.append(plain[name]())
+        outcomes[-1].surface = name
         print(outcomes[-1].row(), flush=True)
     ros_names = [s for s in surfaces if s not in plain]
     if ros_names:
@@ -614,6 +615,7 @@ def run(surfaces: list[str], cases: int, ros_cases: int) -> list[Outcome]:
             surfaces_by_name = ros_surfaces(rig, ros_cases)
             for name in ros_names:
                 outcome = surfaces_by_name[name]()
+                outcome.surface = name
                 parked = rig.park_seconds()
                 outcome.extra = (f'parked in {parked:.2f} s' if parked is not None
                                  else 'NOT PARKED')

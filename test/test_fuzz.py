@@ -1,0 +1,34 @@
+"""The fuzz harness (bench/fuzz.py), a short run: every surface, no failure.
+
+The bench run (10,000 cases a surface) is recorded in docs/reliability.md.
+"""
+
+from pathlib import Path
+import sys
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'bench'))
+import fuzz  # noqa: E402
+
+PLAIN = ['yaml_calibration', 'yaml_gaits', 'yaml_geometry', 'reply_parser', 'bag_bytes',
+         'gait_core']
+ROS = [name for name in fuzz.ALL_SURFACES if name not in PLAIN]
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize('surface', PLAIN)
+def test_a_plain_surface_survives_hostile_input(surface):
+    [outcome] = fuzz.run([surface], cases=300, ros_cases=0)
+    assert outcome.cases >= 100 and not outcome.failures, outcome.failures
+    assert outcome.rejected > 0   # the cases reached the validation, not only the happy path
+
+
+@pytest.mark.system
+@pytest.mark.timeout(600)
+def test_every_ros_surface_survives_hostile_input_on_the_node_set():
+    outcomes = fuzz.run(ROS, cases=0, ros_cases=15)
+    assert [o.surface for o in outcomes] == ROS
+    failures = [f'{o.surface}: {f}' for o in outcomes for f in o.failures]
+    assert not failures, '\n'.join(failures)
+    assert all(o.cases >= 10 for o in outcomes)
