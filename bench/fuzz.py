@@ -64,6 +64,10 @@ SEED = 0
 
 floats = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
                    st.floats(-10, 10), st.sampled_from([0.0, -0.0, 1e-12, 1e300, -1e-300]))
+# Gait fields (spreads, amplitude, rates, glide): half the gaits plausible, so the cases
+# reach the state machine and the node set, not only the validation.
+gait_floats = st.one_of(st.floats(0.0, 3.2), st.floats(0.01, 20.0), floats)
+gait_values = st.one_of(st.tuples(*[st.floats(0.05, 3.0)] * 7), st.tuples(*[gait_floats] * 7))
 yaml_values = st.one_of(st.none(), st.booleans(), st.integers(-2**70, 2**70), floats,
                         st.text(max_size=12), st.lists(floats, max_size=4),
                         st.dictionaries(st.text(max_size=5), st.integers(), max_size=2))
@@ -92,21 +96,27 @@ class Outcome:
                 f'{np.percentile(times, 99):>8.2f}  {self.extra}')
 
 
+BATCH = 20   # cases per hypothesis example: its per-example bookkeeping (~30 ms) dominates
+
+
 def run_cases(outcome: Outcome, cases: int, strategy, check: Callable) -> Outcome:
     """Drive check(case, outcome) with hypothesis-generated cases, timing each."""
+    batch = min(BATCH, max(cases, 1))
+
     @seed(SEED)
-    @settings(max_examples=cases, deadline=None, database=None,
+    @settings(max_examples=max(1, -(-cases // batch)), deadline=None, database=None,
               suppress_health_check=list(HealthCheck), phases=['generate'])
-    @given(strategy)
-    def one(case) -> None:
-        started = time.perf_counter()
-        outcome.cases += 1
-        try:
-            check(case, outcome)
-        except Exception as error:   # noqa: BLE001  anything unexpected is a finding
-            outcome.fail(f'{type(error).__name__}: {error} for {case!r}'[:400])
-        outcome.seconds.append(time.perf_counter() - started)
-    one()
+    @given(st.lists(strategy, min_size=batch, max_size=batch))
+    def some(batch_cases) -> None:
+        for case in batch_cases[:cases - outcome.cases]:
+            started = time.perf_counter()
+            outcome.cases += 1
+            try:
+                check(case, outcome)
+            except Exception as error:   # noqa: BLE001  anything unexpected is a finding
+                outcome.fail(f'{type(error).__name__}: {error} for {case!r}'[:400])
+            outcome.seconds.append(time.perf_counter() - started)
+    some()
     return outcome
 
 
@@ -258,10 +268,10 @@ def bag_surface(cases: int) -> Outcome:
 
 def gait_surface(cases: int) -> Outcome:
     limits = GaitLimits(max_swing_velocity=5.5, max_swing_amplitude=1.6)
-    strategy = st.tuples(st.integers(0, 3), *[floats] * 7, st.floats(0, 5), st.floats(0.001, 0.2))
+    strategy = st.tuples(st.integers(0, 3), gait_values, st.floats(0, 5), st.floats(0.001, 0.2))
 
     def check(case, outcome: Outcome) -> None:
-        mode, *values, stop_at, dt = case
+        mode, values, stop_at, dt = case
         try:
             gait, _ = apply_limits(Gait(mode, '', *values), limits)
         except GaitError as error:
@@ -440,11 +450,13 @@ def ros_surfaces(rig: Rig, cases: int) -> dict[str, Callable[[], Outcome]]:
     sides = st.builds(FlipperSide, spread_angle=floats, swing_angle=floats,
                       swing_velocity=floats)
     gait_params = st.builds(
-        GaitParams, mode=st.integers(0, 255),
-        preset=st.one_of(st.just(''), st.sampled_from(['forward_85', 'turn_left_155']),
-                         st.text(max_size=10)),
-        left_spread=floats, right_spread=floats, closed_spread=floats, swing_amplitude=floats,
-        push_velocity=floats, recover_velocity=floats, glide_duration=floats)
+        lambda mode, preset, values: GaitParams(mode=mode, preset=preset, **dict(zip(
+            ('left_spread', 'right_spread', 'closed_spread', 'swing_amplitude',
+             'push_velocity', 'recover_velocity', 'glide_duration'), values))),
+        st.one_of(st.integers(0, 2), st.integers(0, 255)),
+        st.one_of(st.just(''), st.sampled_from(['forward_85', 'turn_left_155']),
+                  st.text(max_size=10)),
+        gait_values)
 
     def command(case, outcome: Outcome) -> None:
         message, age = case
