@@ -18,6 +18,7 @@ EXECUTABLES = {
     'bringup': 'flipper_control.tools.bringup:main',
     'flipperctl': 'flipper_control.tools.flipperctl:main',
     'flipper_bag': 'flipper_control.tools.flipper_bag:main',
+    'flipper_doctor': 'flipper_control.tools.doctor:main',
 }
 
 setup(
@@ -28,7 +29,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
-        ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
+        ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.rules')),
         ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],

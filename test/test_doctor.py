@@ -1,0 +1,91 @@
+"""flipper_doctor against the mock Maestro on a pty, and against what goes wrong on day one."""
+
+from pathlib import Path
+import shutil
+import subprocess
+import threading
+
+import pytest
+
+from flipper_control.hardware.mock_device import MockMaestro
+from flipper_control.hardware.mock_server import MockServer
+from flipper_control.hardware.pty_port import PtyPort
+
+pytestmark = pytest.mark.pty
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def device(tmp_path):
+    """Serve a 6-channel mock Maestro on a pty; yield (device, link path)."""
+    maestro = MockMaestro(channel_count=6)
+    port = PtyPort(str(tmp_path / 'maestro'))
+    port.open()
+    server = MockServer(maestro, port, threading.Lock())
+    server.start()
+    yield maestro, port.link
+    server.stop()
+    port.close()
+
+
+def _doctor(*args: str) -> subprocess.CompletedProcess:
+    result = subprocess.run([shutil.which('flipper_doctor'), '--timeout', '0.3', *args],
+                            capture_output=True, text=True, timeout=60)
+    assert 'Traceback' not in result.stdout + result.stderr
+    return result
+
+
+def test_every_check_passes_against_the_mock(device):
+    result = _doctor('--port', str(device[1]))
+    assert result.returncode == 0, result.stdout
+    assert result.stdout.splitlines()[-1] == 'flipper_doctor: all checks passed'
+    for name in ('port', 'permission', 'answers', 'error register', 'channels', 'calibration',
+                 'ros discovery'):
+        assert f'ok   {name}: ' in result.stdout
+    assert 'note maestro serial timeout: not readable over the serial port' in result.stdout
+
+
+def _regular_file(path: Path) -> Path:
+    path.write_text('')
+    return path
+
+
+@pytest.mark.parametrize(('make', 'expected'), [
+    (lambda tmp: tmp / 'nothing', 'No such file or directory'),
+    (lambda tmp: _regular_file(tmp / 'ttyACM0'), 'is a regular file'),
+    (lambda tmp: tmp, 'is a directory'),
+], ids=['missing', 'regular_file', 'directory'])
+def test_a_wrong_port_fails_its_line_with_the_fix(tmp_path, make, expected):
+    port = make(tmp_path)
+    result = _doctor('--port', str(port))
+    assert result.returncode == 1
+    line = next(line for line in result.stdout.splitlines() if line.startswith('FAIL port'))
+    assert expected in line
+    assert '      fix: ' in result.stdout
+    assert 'failed: port' in result.stdout
+
+
+def test_a_device_that_never_answers_points_at_the_serial_mode(device):
+    device[0].faults.silent = True
+    result = _doctor('--port', str(device[1]))
+    assert result.returncode == 1
+    assert 'FAIL answers: ' in result.stdout and 'USB Dual Port' in result.stdout
+
+
+def test_a_calibration_beyond_the_devices_channels_is_named(device, tmp_path):
+    calibration = tmp_path / 'calibration.yaml'
+    calibration.write_text((ROOT / 'config' / 'calibration.yaml').read_text().replace(
+        'channel: 3', 'channel: 11'))
+    result = _doctor('--port', str(device[1]), '--calibration', str(calibration))
+    assert result.returncode == 1
+    assert 'FAIL channels: channel 11 of the calibration is beyond the device' in result.stdout
+    assert 'Micro Maestro has 6 channels' in result.stdout
+
+
+def test_a_bad_calibration_fails_with_the_field(device, tmp_path):
+    calibration = tmp_path / 'calibration.yaml'
+    calibration.write_text('joints: {}\n')
+    result = _doctor('--port', str(device[1]), '--calibration', str(calibration))
+    assert result.returncode == 1
+    assert f"FAIL calibration: {calibration}: joints: 'left_spread' is a required" in result.stdout
