@@ -333,6 +333,23 @@ def test_sigint_parks_then_stops_pulses(rig):
     assert parked and abs(parked[-1]['left_spread']) < 0.1, 'no park before the pulses stopped'
 
 
+@pytest.mark.parametrize('rig', [(('serial_timeout_s:=0.3',),
+                                  ('maestro_serial_timeout_s:=0.3',))], indirect=True)
+def test_a_frozen_driver_is_caught_by_the_maestros_own_serial_timeout(rig):
+    rig.hold(2.0, 2.0, 0.4, lambda: rig.near(left_spread=1.0, left_swing=0.4), 10.0, 'pose')
+    rig.driver_process.process.send_signal(signal.SIGSTOP)   # the host stops talking
+    frozen = time.monotonic()
+    try:
+        spin_until(rig.node, lambda: all(math.isnan(v) for v in rig.mock.values()), 3.0,
+                   'the mock sending the servos home (pulses off)')
+        went_home = time.monotonic() - frozen
+    finally:
+        rig.driver_process.process.send_signal(signal.SIGCONT)
+    assert went_home < 0.3 + 0.2   # the timeout, plus the mock's 50 Hz publishing
+    spin_until(rig.node, lambda: 'SERIAL_TIMEOUT' in rig.diagnostics.get('maestro_errors', ''),
+               5.0, 'the driver reading the timeout in the error register')
+
+
 @pytest.mark.parametrize('rig', [((), ('autostart:=false',))], indirect=True)
 def test_activate_with_a_silent_device_goes_through_on_error_to_unconfigured(rig):
     from lifecycle_msgs.msg import State, Transition

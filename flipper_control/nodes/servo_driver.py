@@ -90,6 +90,10 @@ class ServoDriver(LifecycleNode):
         declare('reply_timeout_s', 0.05, describe(
             'a feedback exchange not answered within this counts as a timeout', True,
             float_range=(0.005, 1.0)))
+        declare('maestro_serial_timeout_s', 0.0, describe(
+            'the serial timeout set on the Maestro itself (Control Center, Serial Settings): '
+            'it sends the servos home if the host goes quiet; the serial protocol cannot read '
+            'it, so say it here; 0 = not set', True, float_range=(0.0, 60.0)))
         declare('estop_lock_timeout_s', 0.5, describe(
             'silence on estop_lock beyond this, once a publisher was seen, engages the e-stop',
             float_range=(0.05, 60.0)))
@@ -160,6 +164,7 @@ class ServoDriver(LifecycleNode):
             self.get_logger().error(f'configure failed: {error}')
             return TransitionCallbackReturn.FAILURE
         self.configure_failure = ''
+        self._check_serial_timeout()
         self.core = DriverCore(calibration, self._config())
         self.core.connected_at(time.monotonic())
         self.io = DriverIO(self.core, link, self.lock, 1.0 / get('feedback_rate').value,
@@ -167,6 +172,18 @@ class ServoDriver(LifecycleNode):
         self.io.start()
         self.get_logger().info(f'configured on {link.port}')
         return TransitionCallbackReturn.SUCCESS
+
+    def _check_serial_timeout(self) -> None:
+        """Feedback exchanges keep the Maestro's own timeout from firing: say if too rare."""
+        timeout = self.get_parameter('maestro_serial_timeout_s').value
+        period = 1.0 / self.get_parameter('feedback_rate').value
+        if timeout and period > timeout / 2:
+            self.get_logger().warn(
+                f'feedback every {period:g} s is too rare for the Maestro serial timeout of '
+                f'{timeout:g} s: raise feedback_rate above {2 / timeout:g} Hz')
+        elif not timeout:
+            self.get_logger().info('maestro_serial_timeout_s is 0: if this host dies, the '
+                                   'Maestro holds its last pulses (docs/hardware.md)')
 
     def on_activate(self, state: State) -> TransitionCallbackReturn:
         replies = self.core.counters.replies   # a fresh valid reply, not an old one
@@ -335,6 +352,8 @@ class ServoDriver(LifecycleNode):
             errors, core.maestro_errors = core.maestro_errors, 0
             latencies = np.array(core.latencies_ms)
             values = {'connected': core.connected, 'active': core.active,
+                      'maestro_serial_timeout_s': self.get_parameter(
+                          'maestro_serial_timeout_s').value,
                       'estop': core.estopped, 'state': core.state.value,
                       'reconnects': self.io.link.reconnects,
                       'maestro_errors': ','.join(error_names(errors)) or 'none',
