@@ -19,6 +19,7 @@ EXECUTABLES = {
     'flipperctl': 'flipper_control.tools.flipperctl:main',
     'flipper_bag': 'flipper_control.tools.flipper_bag:main',
     'flipper_doctor': 'flipper_control.tools.doctor:main',
+    'flipper_calibrate': 'flipper_control.tools.calibrate:main',
 }
 
 setup(

@@ -187,6 +187,10 @@ class DriverCore:
         self._off_at = None
         self._queue.clear()
 
+    def use_calibration(self, calibration: Calibration) -> None:
+        """Drive by another calibration from the next output on (flipper_calibrate's window)."""
+        self.calibration = calibration
+
     # Commands and safety events.
     def command(self, values: tuple[float, float, float, float], now: float,
                 stamp_age_s: float | None = None) -> tuple[CommandOutcome, list[str]]:

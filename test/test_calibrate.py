@@ -1,0 +1,171 @@
+"""flipper_calibrate driven through a pseudo-terminal (keys in, screen out) against the mock."""
+
+import os
+from pathlib import Path
+import select
+import shutil
+import subprocess
+import threading
+import time
+
+import pytest
+
+from flipper_control.hardware.calibration import load_calibration
+from flipper_control.hardware.mock_device import MockMaestro
+from flipper_control.hardware.mock_server import MockServer
+from flipper_control.hardware.protocol import Command
+from flipper_control.hardware.pty_port import PtyPort
+
+pytestmark = [pytest.mark.pty, pytest.mark.timeout(120)]
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def device(tmp_path):
+    maestro = MockMaestro()
+    port = PtyPort(str(tmp_path / 'maestro'))
+    port.open()
+    server = MockServer(maestro, port, threading.Lock())
+    server.start()
+    yield maestro, port.link
+    server.stop()
+    port.close()
+
+
+class Terminal:
+    """flipper_calibrate on the slave side of a pty; this test types and reads the screen."""
+
+    def __init__(self, *args: str) -> None:
+        self.master, slave = os.openpty()
+        self.process = subprocess.Popen([shutil.which('flipper_calibrate'), *args], stdin=slave,
+                                        stdout=slave, stderr=slave, close_fds=True)
+        os.close(slave)
+        self.screen = ''
+
+    def expect(self, text: str, timeout: float = 10.0) -> str:
+        deadline = time.monotonic() + timeout
+        while text not in self.screen:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise TimeoutError(f'{text!r} not on screen; last: {self.screen[-800:]!r}')
+            ready, _, _ = select.select([self.master], [], [], remaining)
+            if ready:
+                try:
+                    self.screen += os.read(self.master, 65536).decode(errors='replace')
+                except OSError:   # the tool exited and closed the pty
+                    continue
+        return self.screen
+
+    def send(self, text: str, expect: str) -> None:
+        """Type text at once (a prompt's answer) and wait for expect on the screen."""
+        self.screen = ''
+        os.write(self.master, text.encode())
+        self.expect(expect)
+
+    def type(self, keys: str, expect: str | None = None) -> None:
+        for key in keys:
+            self.screen = ''
+            os.write(self.master, key.encode())
+            self.expect('status: ')   # one redraw per key
+        if expect:
+            self.expect(expect)
+
+    def close(self) -> int:
+        if self.process.poll() is None:
+            os.write(self.master, b'q')
+        code = self.process.wait(10)
+        os.close(self.master)
+        return code
+
+
+def _targets(device: MockMaestro, channel: int) -> list[int]:
+    """Every target the mock received for a channel, in order (quarter-us)."""
+    found = []
+    for received in list(device.received):
+        frame = received.frame
+        if frame.command == Command.SET_MULTIPLE_TARGETS:
+            if frame.channel <= channel < frame.channel + len(frame.values):
+                found.append(frame.values[channel - frame.channel])
+        elif frame.command == Command.SET_TARGET and frame.channel == channel:
+            found.append(frame.values[0])
+    return found
+
+
+def _calibrate_left_spread(terminal: Terminal, spreads_deg: tuple[str, str, str]) -> None:
+    """Mark closed at 1000 us and open at 2000 us, measuring the spread at 1000/1500/2000."""
+    terminal.expect('status: ')
+    terminal.type('c', 'marked 1000.0 us')
+    terminal.send('m', 'Enter: ')
+    terminal.send(spreads_deg[0] + '\r', 'status: measured')
+    terminal.type('wwwwwwwwww')                      # the window: 900-1100 -> 500-2100 us
+    terminal.type('KKKKK', 'pulse 1500.0 us')
+    terminal.send('m', 'Enter: ')
+    terminal.send(spreads_deg[1] + '\r', 'status: measured')
+    terminal.type('KKKKK', 'pulse 2000.0 us')
+    terminal.type('o', 'marked 2000.0 us')
+    terminal.send('m', 'Enter: ')
+    terminal.send(spreads_deg[2] + '\r', 'status: measured')
+
+
+def test_a_calibration_is_marked_fitted_saved_and_checked_on_the_mock(device, tmp_path):
+    output = tmp_path / 'calibration.yaml'
+    shutil.copy(ROOT / 'config' / 'calibration.yaml', output)
+    terminal = Terminal('--port', str(device[1]), '--calibration', str(output))
+    try:
+        _calibrate_left_spread(terminal, ('0', '90', '180'))
+        terminal.type('f', 'fit: residual max')
+        assert 'check the gear train' not in terminal.screen
+        terminal.type('s', f'saved {output}')
+    finally:
+        assert terminal.close() == 0
+    assert output.with_name('calibration.yaml.bak').exists()
+    left = load_calibration(output).joints['left_spread']      # loads and validates
+    assert left.pulse_min_us == pytest.approx(1000, abs=25)
+    assert left.pulse_max_us == pytest.approx(2000, abs=25) and left.direction == 1
+    assert 4000 in _targets(device[0], 0) and 8000 in _targets(device[0], 0)   # the marks
+    device[0].received.clear()
+    check = subprocess.run([shutil.which('flipper_calibrate'), '--port', str(device[1]),
+                            '--calibration', str(output), '--check', '--check-steps', '2',
+                            '--check-hold-s', '0.2'], capture_output=True, text=True,
+                           timeout=60)
+    assert check.returncode == 0, check.stderr
+    assert 'left_spread: 4 points over 0.0..90.0 deg' in check.stdout
+    swept = _targets(device[0], 0)   # the check drove the mock to both calibrated ends
+    assert left.to_target(0.0) in swept and left.to_target(left.angle_max_rad) in swept
+
+
+def test_a_bad_measured_angle_shows_in_the_fit_residual(device, tmp_path):
+    output = tmp_path / 'calibration.yaml'
+    terminal = Terminal('--port', str(device[1]), '--output', str(output))
+    try:
+        _calibrate_left_spread(terminal, ('0', '90', '120'))   # the open flipper "measured" 120
+        terminal.type('f', 'check the gear train')
+    finally:
+        assert terminal.close() == 0
+
+
+def test_the_estop_key_stops_pulses_at_once(device, tmp_path):
+    terminal = Terminal('--port', str(device[1]), '--output', str(tmp_path / 'c.yaml'))
+    try:
+        terminal.expect('status: ')
+        terminal.type('K', 'pulse 1100.0 us')
+        deadline = time.monotonic() + 5
+        while device[0].channels[0].target != 4400:
+            assert time.monotonic() < deadline, 'the jog never reached the mock'
+            time.sleep(0.01)
+        pressed = time.monotonic()
+        terminal.type(' ', 'E-STOP')
+        while any(channel.target for channel in device[0].channels[:4]):
+            assert time.monotonic() - pressed < 0.5, 'pulses still on after the e-stop key'
+            time.sleep(0.005)
+        terminal.type('j', 'E-STOP latched: r resets it')   # no jog while latched
+        assert device[0].channels[0].target == 0
+        terminal.type('r', 'e-stop reset: holding 1100.0 us again')
+        terminal.type('j')   # -10 us
+        deadline = time.monotonic() + 5
+        while device[0].channels[0].target != 4360:
+            assert time.monotonic() < deadline, 'no jog after the reset'
+            time.sleep(0.01)
+    finally:
+        assert terminal.close() == 0
