@@ -1,6 +1,7 @@
 """Helpers for tests that run DDS: peer processes and bounded waits (never bare sleeps)."""
 
 from collections.abc import Callable, Sequence
+import contextlib
 import os
 from pathlib import Path
 import signal
@@ -130,3 +131,21 @@ def executable(name: str) -> str:
     path = shutil.which(name)
     assert path, f'{name} is not on PATH (source scripts/env.sh)'
     return path
+
+
+@contextlib.contextmanager
+def mock_on_pty(folder: Path, maestro):
+    """Serve a mock Maestro device on a pty in this process; yield the pty's symlink."""
+    import threading
+
+    from flipper_control.hardware.mock_server import MockServer
+    from flipper_control.hardware.pty_port import PtyPort
+    port = PtyPort(str(folder / 'maestro'))
+    port.open()
+    server = MockServer(maestro, port, threading.Lock())
+    server.start()
+    try:
+        yield port.link
+    finally:
+        server.stop()
+        port.close()

@@ -5,16 +5,14 @@ from pathlib import Path
 import select
 import shutil
 import subprocess
-import threading
 import time
 
 import pytest
+from ros_helpers import mock_on_pty
 
 from flipper_control.hardware.calibration import load_calibration
 from flipper_control.hardware.mock_device import MockMaestro
-from flipper_control.hardware.mock_server import MockServer
 from flipper_control.hardware.protocol import Command
-from flipper_control.hardware.pty_port import PtyPort
 
 pytestmark = [pytest.mark.pty, pytest.mark.timeout(120)]
 
@@ -24,13 +22,8 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture
 def device(tmp_path):
     maestro = MockMaestro()
-    port = PtyPort(str(tmp_path / 'maestro'))
-    port.open()
-    server = MockServer(maestro, port, threading.Lock())
-    server.start()
-    yield maestro, port.link
-    server.stop()
-    port.close()
+    with mock_on_pty(tmp_path, maestro) as link:
+        yield maestro, link
 
 
 class Terminal:

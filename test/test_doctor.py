@@ -3,13 +3,11 @@
 from pathlib import Path
 import shutil
 import subprocess
-import threading
 
 import pytest
+from ros_helpers import mock_on_pty
 
 from flipper_control.hardware.mock_device import MockMaestro
-from flipper_control.hardware.mock_server import MockServer
-from flipper_control.hardware.pty_port import PtyPort
 
 pytestmark = pytest.mark.pty
 
@@ -20,13 +18,8 @@ ROOT = Path(__file__).resolve().parents[1]
 def device(tmp_path):
     """Serve a 6-channel mock Maestro on a pty; yield (device, link path)."""
     maestro = MockMaestro(channel_count=6)
-    port = PtyPort(str(tmp_path / 'maestro'))
-    port.open()
-    server = MockServer(maestro, port, threading.Lock())
-    server.start()
-    yield maestro, port.link
-    server.stop()
-    port.close()
+    with mock_on_pty(tmp_path, maestro) as link:
+        yield maestro, link
 
 
 def _doctor(*args: str) -> subprocess.CompletedProcess:
