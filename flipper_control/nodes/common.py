@@ -155,15 +155,10 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     stop = STOP_REQUESTED   # may be set already: a signal during the imports
     wakeup = _install_stop_signals(stop)
     die_with_supervisor()
-    node = executor = None
+    node = None
     try:
         node = factory()
-        executor = _executor(node)
-        executor.add_node(node)
-        _wake_on_signal(wakeup, stop, node.create_guard_condition(lambda: None))
-        until = getattr(node, 'done', None)   # a node that ends by itself sets this Event
-        while rclpy.ok() and not stop.is_set() and not (until is not None and until.is_set()):
-            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+        _spin(node, stop, wakeup)
     except ConfigurationError as error:
         print(f'error: {error}', file=sys.stderr)
         return 2
@@ -173,16 +168,34 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     except ExternalShutdownException:
         pass
     finally:
-        # A second Ctrl-C must not cut the park short (pulses would stay on): the finish is
-        # bounded (park_s <= 5 s), and SIGKILL is still there for the impatient.
-        for number in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(number, signal.SIG_IGN)
-        if node is not None:
-            getattr(node, 'finish', lambda: None)()  # park servos, close files, ... on any exit
-        if executor is not None:   # before the node: a collected executor touches its handles
-            executor.shutdown(timeout_sec=1.0)
-            del executor
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        _finish(node)
     return getattr(node, 'exit_code', 0)   # a node that ends by itself may report a failure
+
+
+def _spin(node: Node, stop: threading.Event, wakeup: int) -> None:
+    """Spin until a stop signal, an external shutdown, or the node's own `done` Event.
+
+    The executor is shut down and released here, before the node is destroyed: one
+    collected later touches destroyed handles (an "Exception ignored" traceback at exit).
+    """
+    executor = _executor(node)
+    executor.add_node(node)
+    _wake_on_signal(wakeup, stop, node.create_guard_condition(lambda: None))
+    until = getattr(node, 'done', None)
+    try:
+        while rclpy.ok() and not stop.is_set() and not (until is not None and until.is_set()):
+            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+
+
+def _finish(node: Node | None) -> None:
+    """Park servos, close files, ... on any exit; then destroy the node and the context."""
+    # A second Ctrl-C must not cut the park short (pulses would stay on): the finish is
+    # bounded (park_s <= 5 s), and SIGKILL is still there for the impatient.
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, signal.SIG_IGN)
+    if node is not None:
+        getattr(node, 'finish', lambda: None)()
+        node.destroy_node()
+    rclpy.try_shutdown()

@@ -61,6 +61,7 @@ class GaitPhase(Node):
         self.water_speed = 0.0
         self.water_note = ''
         self.active_goal = None
+        self.rejected_inputs = 0   # cmd_vel / water_current that made no valid gait
         self._wakeup = Future()
         # The stroke model takes ~0.1 s: never on the control timer's thread of work.
         self._predictor = ThreadPoolExecutor(max_workers=1)
@@ -162,7 +163,8 @@ class GaitPhase(Node):
             self.get_logger().warn('cmd_vel ignored: the model tables are still being built',
                                    throttle_duration_sec=2.0)
             return
-        self._apply(self._twist_map.result().gait_for(self.requested, *values))
+        self._apply_or_reject('cmd_vel', self._twist_map.result().gait_for(self.requested,
+                                                                           *values))
 
     def _on_water(self, message: Vector3Stamped) -> None:
         speed = incident_water_speed(message.vector.x)
@@ -172,7 +174,16 @@ class GaitPhase(Node):
         changed = (speed > 0) != (self.water_speed > 0) or abs(speed - self.water_speed) > 0.01
         self.water_speed = speed
         if changed and self.machine.swimming:
-            self._apply(self.requested, self.machine.strokes_target)
+            self._apply_or_reject('water_current', self.requested, self.machine.strokes_target)
+
+    def _apply_or_reject(self, source: str, gait: Gait, strokes: int = 0) -> None:
+        """Apply a gait a topic asked for; a bad one is logged and counted, never raised."""
+        try:
+            self._apply(gait, strokes)
+        except GaitError as error:
+            self.rejected_inputs += 1
+            self.get_logger().warn(f'{source} rejected ({self.rejected_inputs} so far): {error}',
+                                   throttle_duration_sec=2.0)
 
     # Swim action: the coroutine waits on a future the control timer completes.
     @staticmethod
