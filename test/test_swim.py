@@ -246,6 +246,21 @@ def test_a_swim_goal_is_validated_as_a_swim_before_acceptance(swimmer):
     assert not handle.accepted
 
 
+def test_a_current_beyond_any_river_is_ignored_and_every_node_stays_up(swimmer, bringup):
+    water = swimmer.node.create_publisher(Vector3Stamped, 'water_current', 10)
+    spin_until(swimmer.node, lambda: water.get_subscription_count() >= 2, 10.0, 'subscribers')
+    for x in (-1e16, 1e300, -21.0):   # found by bench/fuzz.py: the estimator died on 1e16
+        message = Vector3Stamped()
+        message.vector.x = x
+        water.publish(message)
+    count = len(swimmer.states)
+    swimmer.sources.clear()
+    spin_until(swimmer.node, lambda: len(swimmer.states) > count + 5 and swimmer.sources,
+               5.0, 'gait states and estimates still coming')
+    assert bringup.process.poll() is None, bringup.output()
+    swimmer.node.destroy_publisher(water)
+
+
 def test_a_command_with_an_unknown_phase_is_counted(swimmer):
     publisher = swimmer.node.create_publisher(FlipperCommand, 'flipper/command', 10)
     spin_until(swimmer.node, lambda: publisher.get_subscription_count() > 0, 10.0, 'driver')

@@ -26,12 +26,14 @@ class Hydro(NamedTuple):
 
 
 def incident_water_speed(velocity_x: float) -> float | None:
-    """Va (m/s) from water_current's x (robot frame); None if it is NaN or inf.
+    """Va (m/s) from water_current's x (robot frame); None if NaN, inf or beyond the model.
 
     The incident flow of eq. 23 moves toward -x, backward, in the direction of the push;
-    water moving forward counts as 0.
+    water moving forward counts as 0. A current beyond MAX_WATER_SPEED_M_S is no river.
     """
-    return max(-velocity_x, 0.0) if math.isfinite(velocity_x) else None
+    if not math.isfinite(velocity_x) or abs(velocity_x) > MAX_WATER_SPEED_M_S:
+        return None
+    return max(-velocity_x, 0.0)
 
 
 def swing_speed(geometry: Geometry, omega: ArrayLike) -> NDArray:

@@ -37,8 +37,9 @@ class Estimator(Node):
 
     def _on_water(self, message: Vector3Stamped) -> None:
         speed = incident_water_speed(message.vector.x)
-        if speed is not None:
-            self.water_speed = speed
+        if speed is None:
+            return self._reject('water_current')
+        self.water_speed = speed
 
     def _on_command(self, message: FlipperCommand) -> None:
         values = (message.left.spread_angle, message.right.spread_angle,
@@ -64,7 +65,7 @@ class Estimator(Node):
 
     def _reject(self, topic: str) -> None:
         self.rejected += 1
-        self.get_logger().warn(f'{topic} with missing, NaN or inf values ignored '
+        self.get_logger().warn(f'{topic} with missing, NaN, inf or out-of-range values ignored '
                                f'({self.rejected} so far)', throttle_duration_sec=2.0)
 
     def _publish(self, source: int, stamp, servo: tuple, rates: tuple) -> None:

@@ -27,7 +27,7 @@ from flipper_control.hardware.calibration import load_calibration
 from flipper_control.hardware.errors import CalibrationError
 from flipper_control.model.errors import ModelError
 from flipper_control.model.geometry import config_dir, load_geometry
-from flipper_control.model.hydro import incident_water_speed
+from flipper_control.model.hydro import incident_water_speed, MAX_WATER_SPEED_M_S
 from flipper_control.model.stroke import predict_swim, StrokeParams
 from flipper_control.nodes.common import ConfigurationError, describe, run_node
 from flipper_control.nodes.conversions import gait_from_msg, gait_to_msg, side_to_msg
@@ -157,7 +157,9 @@ class GaitPhase(Node):
     def _on_cmd_vel(self, message: Twist) -> None:
         values = (message.linear.x, message.angular.z)
         if not all(math.isfinite(v) for v in values):
-            self.get_logger().warn('cmd_vel with NaN/inf ignored', throttle_duration_sec=2.0)
+            self.rejected_inputs += 1
+            self.get_logger().warn(f'cmd_vel with NaN/inf ignored ({self.rejected_inputs} so far)',
+                                   throttle_duration_sec=2.0)
             return
         if not self._twist_map.done():
             self.get_logger().warn('cmd_vel ignored: the model tables are still being built',
@@ -169,7 +171,10 @@ class GaitPhase(Node):
     def _on_water(self, message: Vector3Stamped) -> None:
         speed = incident_water_speed(message.vector.x)
         if speed is None:
-            self.get_logger().warn('water_current with NaN/inf ignored', throttle_duration_sec=2.0)
+            self.rejected_inputs += 1
+            self.get_logger().warn(f'water_current NaN, inf or beyond {MAX_WATER_SPEED_M_S:g} m/s '
+                                   f'ignored ({self.rejected_inputs} so far)',
+                                   throttle_duration_sec=2.0)
             return
         changed = (speed > 0) != (self.water_speed > 0) or abs(speed - self.water_speed) > 0.01
         self.water_speed = speed
