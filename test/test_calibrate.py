@@ -162,3 +162,18 @@ def test_the_estop_key_stops_pulses_at_once(device, tmp_path):
             time.sleep(0.01)
     finally:
         assert terminal.close() == 0
+
+
+def test_a_swing_joint_is_calibrated_from_its_neutral_end_and_end_angle():
+    import math
+
+    from flipper_control.model.geometry import load_geometry
+    from flipper_control.tools.calibrate import joint_from_marks, Marks
+    joint = load_calibration(ROOT / 'config' / 'calibration.yaml').joints['left_swing']
+    marks = Marks(low=1500.0, high=1800.0, measured=[(1800.0, math.radians(30))])
+    calibrated, note = joint_from_marks(joint, marks, load_geometry())
+    per_rad = 300.0 / math.radians(30)
+    assert calibrated.pulse_min_us == pytest.approx(1500 + joint.angle_min_rad * per_rad, abs=0.1)
+    assert calibrated.pulse_max_us == pytest.approx(1500 + joint.angle_max_rad * per_rad, abs=0.1)
+    assert calibrated.to_target(0.0) == 6000 and calibrated.direction == 1   # neutral: 1500 us
+    assert 'neutral and end' in note
