@@ -13,6 +13,7 @@ servo_driver:
     reply_timeout_s: 0.05            # one feedback exchange (4 x Get Position + Get Errors)
     command_max_age_s: 1.0          # commands stamped further from the driver clock: rejected
     park_s: 0.5                     # deactivate/shutdown: hold the safe pose, then pulses off
+    maestro_serial_timeout_s: 0.0   # as set on the Maestro (docs/hardware.md); 0 = not set
     realtime_priority: 0            # SCHED_FIFO for the driver's threads (root); 0 = off
     autostart: false
 mock_hardware:
