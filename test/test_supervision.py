@@ -93,9 +93,9 @@ def test_a_parameter_of_the_wrong_type_names_node_and_parameter(ros_node, tmp_pa
         assert _wait_exit(process, ros_node, 30.0) == 1
     finally:
         process.stop()
-    assert ("servo_driver exited with 2: error: bad parameter: Trying to set parameter "
-            "'command_timeout_s' to '1' of type 'INTEGER', expecting type 'DOUBLE'"
-            in process.output()), process.output()
+    assert (f"servo_driver exited with 2: error: bad parameter (from -p or {params}): Trying "
+            "to set parameter 'command_timeout_s' to '1' of type 'INTEGER', expecting type "
+            "'DOUBLE'" in process.output()), process.output()
     assert 'Traceback' not in process.output()
 
 

@@ -81,14 +81,17 @@ def prefer_udp_transport(environ: dict = os.environ) -> None:
     environ['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'
 
 
+def params_files(argv: list[str]) -> list[str]:
+    """Return the --params-file arguments of a ROS command line, in order."""
+    return [path for flag, path in zip(argv, argv[1:]) if flag == '--params-file']
+
+
 def check_params_files(argv: list[str]) -> None:
     """Raise ConfigurationError for a --params-file that is missing or not YAML mappings.
 
     rcl would print its own error lines and a backtrace; this says it in one line first.
     """
-    for flag, path in zip(argv, argv[1:]):
-        if flag != '--params-file':
-            continue
+    for path in params_files(argv):
         try:
             content = yaml.safe_load(Path(path).read_text())
         except OSError as error:
@@ -163,7 +166,9 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
         print(f'error: {error}', file=sys.stderr)
         return 2
     except (InvalidParameterTypeException, InvalidParameterValueException) as error:
-        print(f'error: bad parameter: {_one_line(error)}', file=sys.stderr)
+        files = params_files(sys.argv if args is None else args)
+        source = f' (from -p or {", ".join(files)})' if files else ''
+        print(f'error: bad parameter{source}: {_one_line(error)}', file=sys.stderr)
         return 2
     except ExternalShutdownException:
         pass
