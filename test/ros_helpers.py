@@ -113,14 +113,14 @@ def assert_message_fields(message, values: dict, path: str = '') -> None:
             assert actual == expected, f'{path}{name}: {actual!r} != {expected!r}'
 
 
-def declared_executables() -> list[str]:
-    """Read EXECUTABLES from setup.py without running setup()."""
+def declared_executables() -> dict[str, str]:
+    """Read EXECUTABLES (name -> module:function) from setup.py without running setup()."""
     import ast
 
     tree = ast.parse((Path(__file__).resolve().parents[1] / 'setup.py').read_text())
     for node in tree.body:
         if isinstance(node, ast.Assign) and node.targets[0].id == 'EXECUTABLES':
-            return list(ast.literal_eval(node.value))
+            return dict(ast.literal_eval(node.value))
     raise AssertionError('setup.py has no EXECUTABLES')
 
 

@@ -19,6 +19,28 @@ def test_executables_are_in_lib_package():
         assert os.access(lib / name, os.X_OK), f'{name} missing from {lib}'
 
 
+def test_the_node_list_that_takes_early_signals_matches_setup_py():
+    from flipper_control.nodes import NODES
+    nodes = {name for name, target in declared_executables().items()
+             if target.startswith('flipper_control.nodes.')}
+    assert set(NODES) == nodes
+
+
+@pytest.mark.parametrize(('argv0', 'ours'), [
+    ('/ws/install/flipper_control/lib/flipper_control/gait_phase', True),
+    ('/ws/install/flipper_control/lib/flipper_control/flipperctl', False),   # a tool
+    ('/usr/bin/pytest', False),
+])
+def test_only_node_processes_take_sigint_from_their_first_import(argv0, ours):
+    import subprocess
+    import sys
+    probe = (f'import sys; sys.argv = [{argv0!r}]; import flipper_control.nodes, signal; '
+             'print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)')
+    result = subprocess.run([sys.executable, '-c', probe], capture_output=True, text=True,
+                            timeout=30)
+    assert result.stdout.strip() == str(not ours), result.stderr
+
+
 def test_package_share_and_index_marker():
     share = INSTALL / 'flipper_control' / 'share'
     assert (share / 'flipper_control' / 'package.xml').is_file()

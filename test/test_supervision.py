@@ -65,6 +65,14 @@ def test_a_regular_file_as_hardware_is_refused_at_once(tmp_path):
                                      'device (a Maestro is /dev/ttyACM0 or /dev/serial/by-id/...)')
 
 
+@pytest.mark.parametrize('value', ['nan', '0', '-1'])
+def test_a_stall_timeout_that_could_never_fire_is_refused(value):
+    result = subprocess.run([shutil.which('bringup'), '--stall-timeout', value],
+                            capture_output=True, text=True, timeout=30)
+    assert result.returncode == 2 and '--stall-timeout must be a number of seconds > 0' in \
+        result.stderr
+
+
 def test_a_params_file_with_a_syntax_error_is_one_line(tmp_path):
     params = tmp_path / 'params.yaml'
     params.write_text('servo_driver:\n  ros__parameters:\n    baud: [9600\n')

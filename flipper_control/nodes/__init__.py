@@ -11,15 +11,18 @@ import sys
 import threading
 
 STOP_REQUESTED = threading.Event()
+# The node executables (= their module names here); tools keep Python's own Ctrl-C.
+NODES = ('mock_hardware', 'servo_driver', 'gait_phase', 'estimator', 'recorder', 'replay')
 
 
 def _started_as_node() -> bool:
     """Tell a node process from an import by tests or tools (their Ctrl-C stays theirs).
 
-    `python -m flipper_control.nodes.X` imports this while argv[0] is still '-m'; the
-    installed scripts live in lib/flipper_control/.
+    The installed scripts are lib/flipper_control/<node>; `python -m
+    flipper_control.nodes.<node>` shows in sys.orig_argv.
     """
-    return sys.argv[0] == '-m' or Path(sys.argv[0]).parent.name == 'flipper_control'
+    return Path(sys.argv[0]).name in NODES or any(
+        f'flipper_control.nodes.{name}' in sys.orig_argv for name in NODES)
 
 
 if _started_as_node() and threading.current_thread() is threading.main_thread():

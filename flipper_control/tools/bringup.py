@@ -9,6 +9,7 @@ stopped, children that die with it (docs/operating.md).
 
 import argparse
 from dataclasses import dataclass
+import math
 import os
 from pathlib import Path
 import signal
@@ -149,6 +150,8 @@ def last_log_line(path: Path) -> str:
 
 def check_arguments(args: argparse.Namespace) -> str | None:
     """Return why the node set cannot start with these arguments, or None."""
+    if not (math.isfinite(args.stall_timeout) and args.stall_timeout > 0):
+        return f'--stall-timeout must be a number of seconds > 0, got {args.stall_timeout}'
     try:
         check_params_files(['--params-file', args.params_file])
     except ConfigurationError as error:
