@@ -36,6 +36,7 @@ from flipper_interfaces_msgs.msg import FlipperCommand, GaitState
 from flipper_interfaces_msgs.srv import SetGait
 
 PREDICTION_STROKES = 3
+SWIM_RESULT_KEPT_S = 60
 
 
 class GaitPhase(Node):
@@ -74,8 +75,11 @@ class GaitPhase(Node):
         self.create_service(Trigger, 'flipper/stop', self._on_stop)
         self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, 10)
         self.create_subscription(Vector3Stamped, 'water_current', self._on_water, 10)
+        # Results kept 60 s, not rclpy's 900: every kept goal is in each status message, and
+        # thousands of them (bench/fuzz.py) slowed goal responses beyond 5 s.
         ActionServer(self, Swim, 'flipper/swim', execute_callback=self._execute_swim,
-                     goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
+                     goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
+                     result_timeout=SWIM_RESULT_KEPT_S)
         self.create_timer(1.0 / self.get_parameter('rate').value, self._tick)
         self.create_timer(1.0 / self.get_parameter('state_rate').value, self._publish_state)
         self._last_output = None
