@@ -365,8 +365,12 @@ class Rig:
                 self.out_of_range.append(f'{name} = {angle:.3f} rad at the mock')
 
     def _spin(self) -> None:
-        while self._running:
-            self.executor.spin_once(timeout_sec=0.05)
+        from rclpy.executors import ExternalShutdownException
+        try:
+            while self._running:
+                self.executor.spin_once(timeout_sec=0.05)
+        except ExternalShutdownException:   # Ctrl-C of the bench: rclpy shut down
+            return
 
     def wait(self, condition: Callable[[], bool], timeout: float) -> bool:
         deadline = time.monotonic() + timeout
