@@ -6,6 +6,7 @@ import signal
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import numpy as np
 import pytest
 from ros_helpers import executable, NodeProcess, spin_until, spin_until_future, wait_for_service
 from sensor_msgs.msg import JointState
@@ -300,11 +301,14 @@ def test_joint_states_follow_the_configured_servo_speed(rig):
     start = time.monotonic()
     rig.hold(3.14159, 0.0, 0.0, lambda: time.monotonic() - start > 1.0, 5.0, 'waiting')
     expected_rate = math.pi / 4
-    samples = [(t - start, p['left_spread']) for t, p in rig.measured if t > start + 0.3]
-    assert samples, 'no joint_states from the driver'
-    for elapsed, angle in samples:
-        assert angle == pytest.approx(expected_rate * elapsed, abs=0.12), (elapsed, angle)
-    assert 0.5 < rig.mock['left_spread'] < 1.2   # still ramping, not at pi/2
+    # The ramp's slope, wherever it starts: a new DDS participant elsewhere on the host can
+    # delay the first command by ~0.3 s (docs/benchmarks.md), which is not the servo speed.
+    ramp = [(t - start, p['left_spread']) for t, p in rig.measured
+            if t > start and 0.05 < p['left_spread'] < 1.5]
+    assert len(ramp) >= 5, f'no ramp in joint_states: {rig.measured[-5:]}'
+    slope = np.polyfit(*zip(*ramp), 1)[0]
+    assert slope == pytest.approx(expected_rate, rel=0.2), ramp
+    assert 0.3 < rig.mock['left_spread'] < 1.2   # still ramping, not at pi/2
 
 
 @pytest.fixture(autouse=True)
