@@ -41,14 +41,16 @@ def _start(folder: Path) -> tuple[subprocess.Popen, Path, dict[int, str]]:
     process = subprocess.Popen([shutil.which('bringup'), '--link', str(folder / 'maestro'),
                                 '--runs-dir', str(folder), '--no-record'],
                                stdout=log.open('w'), stderr=subprocess.STDOUT)
-    _wait(lambda: _driver_active(folder), 60.0, 'servo_driver active')
-    time.sleep(1.0)   # bringup hears gait_phase and the estimator by then (50 Hz topics)
+    _wait(lambda: _logged(folder, 'servo_driver', 'active: accepting flipper/command'), 60.0,
+          'servo_driver active')
+    _wait(lambda: _logged(folder, 'gait_phase', 'stroke 0: IDLE'), 30.0, 'gait_phase ticking')
+    time.sleep(2.0)   # discovery: bringup's watch hears the 50 Hz topics well within this
     return process, log, _children(process.pid)
 
 
-def _driver_active(folder: Path) -> bool:
-    logs = list(folder.glob('run-*/logs/servo_driver.log'))
-    return bool(logs) and 'active: accepting flipper/command' in logs[0].read_text()
+def _logged(folder: Path, node: str, text: str) -> bool:
+    logs = list(folder.glob(f'run-*/logs/{node}.log'))
+    return bool(logs) and text in logs[0].read_text()
 
 
 def measure(kind: str, folder: Path) -> float:

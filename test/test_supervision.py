@@ -55,6 +55,15 @@ def _wait_exit(process: NodeProcess, ros_node, timeout: float) -> int:
     return process.process.returncode
 
 
+def test_silence_counts_from_the_last_heartbeat_or_from_the_start_for_a_node_never_heard():
+    from flipper_control.tools.liveness import silent_nodes
+    heard = {'gait_phase': 100.0, 'estimator': 100.5}
+    watched = ['gait_phase', 'estimator', 'servo_driver']
+    assert silent_nodes(watched, heard, 90.0, 101.5, 1.0, 30.0) == [('gait_phase', 1.5)]
+    assert silent_nodes(watched, heard, 90.0, 120.5, 1.0, 30.0) == [
+        ('servo_driver', 30.5), ('gait_phase', 20.5), ('estimator', 20.0)]
+
+
 def test_a_regular_file_as_hardware_is_refused_at_once(tmp_path):
     fake = tmp_path / 'ttyACM0'
     fake.write_text('')

@@ -23,18 +23,23 @@ HEARTBEATS = {
     'estimator': (('flipper/estimate', FlipperEstimate),),
 }
 DEFAULT_STALL_TIMEOUT_S = 1.0
+FIRST_HEARTBEAT_S = 30.0   # start-up: four rclpy imports on two cores take ~5 s
 
 
 class LivenessWatch:
     """Heartbeats of the watched nodes, heard on a thread of its own."""
 
-    def __init__(self, names: list[str], stall_timeout_s: float = DEFAULT_STALL_TIMEOUT_S) -> None:
+    def __init__(self, names: list[str], stall_timeout_s: float = DEFAULT_STALL_TIMEOUT_S,
+                 first_heartbeat_s: float = FIRST_HEARTBEAT_S) -> None:
         self.stall_timeout_s = stall_timeout_s
+        self.first_heartbeat_s = first_heartbeat_s
+        self.watched = [name for name in names if name in HEARTBEATS]
+        self.started = time.monotonic()
         self.last_heard: dict[str, float] = {}
         self.driver_problem = ''   # the driver's diagnostics message while it is ERROR
         self.node = Node('bringup')
-        for name in names:
-            for topic, kind in HEARTBEATS.get(name, ()):
+        for name in self.watched:
+            for topic, kind in HEARTBEATS[name]:
                 self.node.create_subscription(kind, topic, self._heard(name), 10)
         self.node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics, 10)
         self.executor = SingleThreadedExecutor()
@@ -59,14 +64,24 @@ class LivenessWatch:
             self.executor.spin_once(timeout_sec=0.05)
 
     def stalled(self) -> list[tuple[str, float]]:
-        """Nodes heard once and silent since beyond the timeout: (name, silent s), oldest first."""
-        now = time.monotonic()
-        silent = [(name, now - heard) for name, heard in self.last_heard.items()
-                  if now - heard > self.stall_timeout_s]
-        return sorted(silent, key=lambda item: -item[1])
+        """Return the silent nodes now (see silent_nodes)."""
+        return silent_nodes(self.watched, dict(self.last_heard), self.started, time.monotonic(),
+                            self.stall_timeout_s, self.first_heartbeat_s)
 
     def close(self) -> None:
         self._running = False
         self._thread.join(timeout=1.0)
         self.executor.shutdown(timeout_sec=0.5)
         self.node.destroy_node()
+
+
+def silent_nodes(watched: list[str], last_heard: dict[str, float], started: float, now: float,
+                 stall_timeout_s: float, first_heartbeat_s: float) -> list[tuple[str, float]]:
+    """Return (name, silent s) of the silent nodes, longest first.
+
+    Silent: heard once and quiet beyond stall_timeout_s, or never heard within
+    first_heartbeat_s of the start (a node that hangs before its first message).
+    """
+    silent = [(name, now - last_heard.get(name, started)) for name in watched]
+    return sorted([(name, seconds) for name, seconds in silent if seconds > (
+        stall_timeout_s if name in last_heard else first_heartbeat_s)], key=lambda i: -i[1])
