@@ -8,6 +8,7 @@ next deadline. A new target is written as soon as it arrives, even while replies
 """
 
 from collections.abc import Callable
+import math
 import os
 import select
 import threading
@@ -37,6 +38,10 @@ class DriverIO:
         os.set_blocking(self._wake_write, False)
         self._running = False
         self._thread: threading.Thread | None = None
+        self._query_sent_at = 0.0
+        # When the query behind the newest valid reply was sent (clock s): a reply to a
+        # query sent before some moment proves nothing about the device after it.
+        self.answered_query_at = -math.inf
         self._reply = bytearray()
         self._expected = 0              # reply bytes still due; 0 = no query outstanding
         self._reply_deadline = 0.0
@@ -137,6 +142,7 @@ class DriverIO:
             query, self._expected = self.core.feedback_query()
         self._reply.clear()
         self._reply_deadline = now + self.reply_timeout_s
+        self._query_sent_at = now
         self._guarded(self.link.write, query, writing=True)
 
     def _wait(self, now: float) -> None:
@@ -171,6 +177,7 @@ class DriverIO:
             if extra:
                 self.core.invalid_reply(now)
         if angles is not None:
+            self.answered_query_at = self._query_sent_at
             self.on_feedback(angles)
 
     def _guarded(self, operation: Callable, *args, writing: bool = False):

@@ -186,8 +186,8 @@ class ServoDriver(LifecycleNode):
                                    'Maestro holds its last pulses (docs/hardware.md)')
 
     def on_activate(self, state: State) -> TransitionCallbackReturn:
-        replies = self.core.counters.replies   # a fresh valid reply, not an old one
-        if not self.io.wait_until(lambda: self.core.counters.replies > replies,
+        asked = time.monotonic()   # a reply to a query sent from now on, not one in flight
+        if not self.io.wait_until(lambda: self.io.answered_query_at >= asked,
                                   FIRST_REPLY_TIMEOUT_S):
             self.get_logger().error(f'activate failed: the device on {self.io.link.port} did '
                                     f'not answer within {FIRST_REPLY_TIMEOUT_S:g} s')
