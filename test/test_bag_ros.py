@@ -191,8 +191,11 @@ def test_replay_of_a_damaged_bag_plays_the_rest_says_what_was_lost_and_ends(tmp_
 
     from test_bag import _estimate_bag
     whole = _estimate_bag(tmp_path / 'bag', 2000)
+    with whole.open('rb') as handle:
+        chunks = make_reader(handle).get_summary().chunk_indexes
+    middle = chunks[len(chunks) // 2]
     data = bytearray(whole.read_bytes())
-    data[len(data) // 2] ^= 0xFF                      # inside a compressed chunk
+    data[middle.chunk_start_offset + middle.chunk_length - 20] ^= 0xFF   # inside its data
     damaged = tmp_path / 'damaged.mcap'
     damaged.write_bytes(bytes(data[:int(len(data) * 0.9)]))   # and cut, as a killed writer
     result = subprocess.run([executable('replay'), '--ros-args', '-p', f'bag:={damaged}', '-p',
