@@ -302,13 +302,18 @@ def test_a_cut_bag_is_read_to_its_last_complete_record_and_the_loss_said(tmp_pat
     assert 'damaged: ' in info.stderr and 'Traceback' not in info.stderr
 
 
-def test_a_damaged_chunk_is_skipped_its_span_said_and_the_rest_read(tmp_path):
-    whole = _estimate_bag(tmp_path / 'bag', 2000)
+def damage_middle_chunk(whole: Path):
+    """Flip a byte inside the middle chunk's data; return the bytes and that chunk."""
     with whole.open('rb') as handle:
         chunks = make_reader(handle).get_summary().chunk_indexes
     middle = chunks[len(chunks) // 2]
     data = bytearray(whole.read_bytes())
-    data[middle.chunk_start_offset + middle.chunk_length - 20] ^= 0xFF   # inside its data
+    data[middle.chunk_start_offset + middle.chunk_length - 20] ^= 0xFF
+    return data, middle
+
+
+def test_a_damaged_chunk_is_skipped_its_span_said_and_the_rest_read(tmp_path):
+    data, middle = damage_middle_chunk(_estimate_bag(tmp_path / 'bag', 2000))
     damaged = tmp_path / 'damaged.mcap'
     damaged.write_bytes(bytes(data))
     reader = BagReader(damaged)

@@ -189,13 +189,8 @@ def test_replay_of_a_missing_or_corrupt_bag_is_one_line(tmp_path):
 def test_replay_of_a_damaged_bag_plays_the_rest_says_what_was_lost_and_ends(tmp_path):
     import subprocess
 
-    from test_bag import _estimate_bag
-    whole = _estimate_bag(tmp_path / 'bag', 2000)
-    with whole.open('rb') as handle:
-        chunks = make_reader(handle).get_summary().chunk_indexes
-    middle = chunks[len(chunks) // 2]
-    data = bytearray(whole.read_bytes())
-    data[middle.chunk_start_offset + middle.chunk_length - 20] ^= 0xFF   # inside its data
+    from test_bag import _estimate_bag, damage_middle_chunk
+    data, _ = damage_middle_chunk(_estimate_bag(tmp_path / 'bag', 2000))
     damaged = tmp_path / 'damaged.mcap'
     damaged.write_bytes(bytes(data[:int(len(data) * 0.9)]))   # and cut, as a killed writer
     result = subprocess.run([executable('replay'), '--ros-args', '-p', f'bag:={damaged}', '-p',
