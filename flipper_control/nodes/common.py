@@ -11,7 +11,11 @@ import threading
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.exceptions import (
+    InvalidHandle,
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+)
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -138,7 +142,10 @@ def _wake_on_signal(read_end: int, stop: threading.Event, guard) -> None:
     def watch() -> None:
         os.read(read_end, 1)
         stop.set()
-        guard.trigger()
+        try:
+            guard.trigger()
+        except InvalidHandle:   # the main thread saw the flag first and destroyed the node
+            pass
     threading.Thread(target=watch, name='stop-signal', daemon=True).start()
 
 
