@@ -1,8 +1,9 @@
 # ROS parameters of the flipper_control nodes (ros2 run ... --ros-args --params-file <this>).
 # Units are in the names; angles in rad. Read-only parameters need a restart to change.
-servo_driver:
+# The /**/ keys apply under any namespace (bringup --namespace robot1, launch namespace:=...).
+/**/servo_driver:
   ros__parameters:
-    port: /tmp/flipper_maestro      # the mock's symlink; a real Maestro: /dev/ttyACM0
+    port: ''                        # '' = the mock's symlink for the namespace; a real Maestro: /dev/ttyACM0
     baud: 115200
     device_number: -1               # -1 = compact protocol; 0-127 = Pololu protocol (daisy chain)
     crc: false
@@ -16,9 +17,9 @@ servo_driver:
     maestro_serial_timeout_s: 0.0   # as set on the Maestro (docs/hardware.md); 0 = not set
     realtime_priority: 0            # SCHED_FIFO for the driver's threads (root); 0 = off
     autostart: false
-mock_hardware:
+/**/mock_hardware:
   ros__parameters:
-    link_path: /tmp/flipper_maestro
+    link_path: ''                   # '' = /tmp/flipper_maestro, or /tmp/flipper_maestro_<robot>
     channel_count: 12
     serial_timeout_s: 0.0
     crc: false
@@ -27,11 +28,11 @@ mock_hardware:
     reply_latency_s: 0.002          # a Mini Maestro over USB (docs/hardware.md)
     servo_time_constant_s: 0.05     # simulated shaft lag
     servo_load: false               # membrane torque slows opening (stall above rated)
-gait_phase:
+/**/gait_phase:
   ros__parameters:
     rate: 50.0                      # flipper/command (Hz); PWM servos take a pulse every 20 ms
     state_rate: 10.0
     default_preset: forward_85
-estimator:
+/**/estimator:
   ros__parameters:
     geometry_file: ''               # '' = config/flipper_geometry.yaml of the package

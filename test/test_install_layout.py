@@ -6,12 +6,11 @@ from pathlib import Path
 import pytest
 from ros_helpers import declared_executables
 
-pytestmark = pytest.mark.unit
-
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ROOT / 'install'
 
 
+@pytest.mark.install
 def test_executables_are_in_lib_package():
     lib = INSTALL / 'flipper_control' / 'lib' / 'flipper_control'
     assert lib.is_dir()
@@ -19,6 +18,7 @@ def test_executables_are_in_lib_package():
         assert os.access(lib / name, os.X_OK), f'{name} missing from {lib}'
 
 
+@pytest.mark.unit
 def test_the_node_list_that_takes_early_signals_matches_setup_py():
     from flipper_control.nodes import NODES
     nodes = {name for name, target in declared_executables().items()
@@ -26,6 +26,7 @@ def test_the_node_list_that_takes_early_signals_matches_setup_py():
     assert set(NODES) == nodes
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize(('argv0', 'ours'), [
     ('/ws/install/flipper_control/lib/flipper_control/gait_phase', True),
     ('/ws/install/flipper_control/lib/flipper_control/flipperctl', False),   # a tool
@@ -41,6 +42,7 @@ def test_only_node_processes_take_sigint_from_their_first_import(argv0, ours):
     assert result.stdout.strip() == str(not ours), result.stderr
 
 
+@pytest.mark.install
 def test_package_share_and_index_marker():
     share = INSTALL / 'flipper_control' / 'share'
     assert (share / 'flipper_control' / 'package.xml').is_file()
@@ -49,6 +51,7 @@ def test_package_share_and_index_marker():
     assert configs <= {p.name for p in (share / 'flipper_control' / 'config').glob('*.yaml')}
 
 
+@pytest.mark.install
 def test_interface_package_installs_its_definitions():
     share = INSTALL / 'flipper_interfaces_msgs' / 'share' / 'flipper_interfaces_msgs'
     for kind in ('msg', 'srv', 'action'):
@@ -59,8 +62,16 @@ def test_interface_package_installs_its_definitions():
     assert (index / 'rosidl_interfaces' / 'flipper_interfaces_msgs').is_file()
 
 
+@pytest.mark.install
 def test_ament_index_finds_both_packages():
     from ament_index_python.packages import get_package_share_directory
 
     for package in ('flipper_control', 'flipper_interfaces_msgs'):
         assert Path(get_package_share_directory(package)).is_relative_to(INSTALL)
+
+
+@pytest.mark.install
+def test_launch_file_and_params_file_are_installed():
+    share = INSTALL / 'flipper_control' / 'share' / 'flipper_control'
+    assert (share / 'launch' / 'flipper.launch.py').exists()
+    assert (share / 'config' / 'flipper_params.yaml').exists()

@@ -37,7 +37,29 @@ def test_launch_file_uses_the_installed_params_file_with_every_node_section():
                  and isinstance(n.value, ast.Constant)}
     params = ROOT / 'config' / constants['PARAMS_FILE']
     sections = yaml.safe_load(params.read_text())
-    assert set(_keyword_strings('executable')) <= set(sections)
-    installed = ROOT / 'install' / 'flipper_control' / 'share' / 'flipper_control'
-    assert (installed / 'launch' / LAUNCH.name).exists()
-    assert (installed / 'config' / params.name).exists()
+    assert all(key.startswith('/**/') for key in sections)   # any namespace
+    assert set(_keyword_strings('executable')) <= {key[len('/**/'):] for key in sections}
+
+
+def _calls(name: str) -> list[ast.Call]:
+    tree = ast.parse(LAUNCH.read_text())
+    return [node for node in ast.walk(tree) if isinstance(node, ast.Call) and (
+        getattr(node.func, 'id', None) == name or getattr(node.func, 'attr', None) == name)]
+
+
+def test_launch_file_declares_the_arguments_users_set():
+    declared = {call.args[0].value for call in _calls('DeclareLaunchArgument')}
+    assert declared == {'namespace', 'port', 'params_file', 'use_sim_time'}
+
+
+def test_every_node_runs_in_the_namespace_argument_and_the_driver_is_a_lifecycle_node():
+    nodes = _calls('Node') + _calls('LifecycleNode')
+    assert len(nodes) == 4
+    for call in nodes:
+        namespace = next(kw.value for kw in call.keywords if kw.arg == 'namespace')
+        assert ast.unparse(namespace) == 'namespace'
+    (driver,) = _calls('LifecycleNode')
+    assert ast.literal_eval(next(kw.value for kw in driver.keywords if kw.arg == 'executable')) \
+        == 'servo_driver'
+    transitions = {ast.unparse(call.args[1]) for call in _calls('_transition')}
+    assert transitions == {'Transition.TRANSITION_CONFIGURE', 'Transition.TRANSITION_ACTIVATE'}

@@ -120,6 +120,9 @@ def test_a_stalled_node_is_reported_within_a_second_and_the_set_stopped(ros_node
     process = _bringup(tmp_path, '--link', str(tmp_path / 'maestro'))
     try:
         Swimmer(ros_node).ready()
+        # bringup may match gait_phase's topics later than this test's node did.
+        spin_until(ros_node, lambda: 'bringup: all nodes up' in process.output(), 30.0,
+                   'bringup to hear every node')
         gait = next(pid for pid, line in _children(process.process.pid).items()
                     if 'flipper_control.nodes.gait_phase' in line)
         os.kill(gait, signal.SIGSTOP)   # alive, but not working: what a hung callback looks like

@@ -12,6 +12,7 @@ from rclpy.action import ActionClient
 from ros_helpers import NodeProcess, spin_until, spin_until_future, wait_for_service
 from sensor_msgs.msg import JointState
 
+from flipper_control.namespace import driver_status
 from flipper_interfaces_msgs.action import Swim
 from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate, GaitParams, GaitState
 from flipper_interfaces_msgs.srv import SetGait
@@ -34,26 +35,35 @@ def bringup(tmp_path_factory):
 class Swimmer:
     """What a user sees: gait states, mock positions, estimates, diagnostics."""
 
-    def __init__(self, node) -> None:
-        self.node = node
+    def __init__(self, node, namespace: str = '') -> None:
+        self.node, self.namespace = node, namespace
         self.states: list[GaitState] = []
         self.mock: list[tuple[float, dict]] = []       # true shaft angles (the mock's)
         self.reported: list[tuple[float, dict]] = []   # the driver's Get Position feedback
         self.sources: set[int] = set()
         self.diagnostics: dict = {}
-        node.create_subscription(GaitState, 'flipper/gait_state', self.states.append, 100)
-        node.create_subscription(JointState, 'mock/joint_states', lambda m: self.mock.append(
+        self.hardware_id = ''
+        name = self.name
+        node.create_subscription(GaitState, name('flipper/gait_state'), self.states.append, 100)
+        node.create_subscription(JointState, name('mock/joint_states'), lambda m: self.mock.append(
             (time.monotonic(), dict(zip(m.name, m.position)))), 100)
-        node.create_subscription(JointState, 'joint_states', lambda m: self.reported.append(
+        node.create_subscription(JointState, name('joint_states'), lambda m: self.reported.append(
             (time.monotonic(), dict(zip(m.name, m.position)))), 100)
-        node.create_subscription(FlipperEstimate, 'flipper/estimate',
+        node.create_subscription(FlipperEstimate, name('flipper/estimate'),
                                  lambda m: self.sources.add(m.source), 100)
-        node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diag, 10)
-        self.swim = ActionClient(node, Swim, 'flipper/swim')
-        self.set_gait = node.create_client(SetGait, 'flipper/set_gait')
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
+        self.swim = ActionClient(node, Swim, name('flipper/swim'))
+        self.set_gait = node.create_client(SetGait, name('flipper/set_gait'))
+
+    def name(self, relative: str) -> str:
+        """Return the robot's name for a relative topic or service (the test node is at /)."""
+        return f'{self.namespace}/{relative}' if self.namespace else relative
 
     def _on_diag(self, message: DiagnosticArray) -> None:
-        self.diagnostics = {kv.key: kv.value for kv in message.status[0].values}
+        status = driver_status(message, self.namespace)   # other robots share /diagnostics
+        if status is not None:
+            self.diagnostics = {kv.key: kv.value for kv in status.values}
+            self.hardware_id = status.hardware_id
 
     def ready(self) -> 'Swimmer':
         spin_until(self.node, lambda: self.diagnostics.get('active') == 'True', 60.0,
@@ -335,5 +345,5 @@ def test_flipperctl_without_nodes_fails_in_one_line(tmp_path):
                             capture_output=True, text=True, timeout=60,
                             env={**os.environ, 'ROS_DOMAIN_ID': '101'})
     assert result.returncode == 1
-    assert result.stderr.strip() == ('flipperctl: error: service flipper/start is not '
+    assert result.stderr.strip() == ('flipperctl: error: service /flipper/start is not '
                                      'available (is bringup running?)')

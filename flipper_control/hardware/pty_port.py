@@ -5,6 +5,13 @@ from pathlib import Path
 import select
 import tty
 
+MOCK_LINK = '/tmp/flipper_maestro'   # the mock's symlink for the root namespace
+
+
+def mock_link_path(robot: str = '') -> str:
+    """Return the mock's symlink for a robot name (namespace.robot_name): one per robot."""
+    return f'{MOCK_LINK}_{robot}' if robot else MOCK_LINK
+
 
 class PtyPort:
     """Device side (master fd) of a pty; clients open `link` with pyserial."""

@@ -21,6 +21,8 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 import yaml
 
+from flipper_control.hardware.pty_port import mock_link_path
+from flipper_control.namespace import robot_name
 from flipper_control.nodes import STOP_REQUESTED
 from flipper_control.yaml_file import yaml_problem
 
@@ -36,6 +38,11 @@ def describe(description: str, read_only: bool = False, float_range: tuple | Non
         descriptor.integer_range = [IntegerRange(from_value=int_range[0], to_value=int_range[1],
                                                  step=1)]
     return descriptor
+
+
+def port_or_mock_link(node: Node, port: str) -> str:
+    """Return port, or for '' the mock's symlink of the node's robot (one per namespace)."""
+    return port or mock_link_path(robot_name(node.get_namespace()))
 
 
 class ConfigurationError(Exception):

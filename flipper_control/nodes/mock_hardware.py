@@ -18,7 +18,12 @@ from flipper_control.hardware.servo_model import DEFAULT_TIME_CONSTANT_S, ServoB
 from flipper_control.model.errors import ModelError
 from flipper_control.model.evaluate import ModelTable
 from flipper_control.model.geometry import config_dir, load_geometry
-from flipper_control.nodes.common import ConfigurationError, describe, run_node
+from flipper_control.nodes.common import (
+    ConfigurationError,
+    describe,
+    port_or_mock_link,
+    run_node,
+)
 from flipper_interfaces_msgs.srv import InjectFault
 
 FAULTS = ('drop_link', 'garbage', 'slow', 'silent', 'stuck_channel', 'clear')
@@ -32,8 +37,9 @@ MAX_FAULT_DURATION_S = 3600.0
 class MockHardware(Node):
     def __init__(self) -> None:
         super().__init__('mock_hardware')
-        self.declare_parameter('link_path', '/tmp/flipper_maestro',
-                               describe('stable symlink to the pty clients open', True))
+        self.declare_parameter('link_path', '', describe(
+            "stable symlink to the pty clients open; '' = /tmp/flipper_maestro[_<robot>] "
+            'for this namespace', True))
         self.declare_parameter('calibration_file', str(config_dir() / 'calibration.yaml'),
                                describe('calibration YAML (joint names, angle mapping)', True))
         self.declare_parameter('channel_count', 12, describe('emulated channels', True,
@@ -73,7 +79,7 @@ class MockHardware(Node):
         self._torque_table = ModelTable(geometry, samples=257) if geometry else None
         self._last_step: float | None = None
         self.lock = threading.Lock()
-        self.port = PtyPort(get('link_path').value)
+        self.port = PtyPort(port_or_mock_link(self, get('link_path').value))
         self._open_port()
         self.joint_pub = self.create_publisher(JointState, 'mock/joint_states', 10)
         self.create_timer(1.0 / get('publish_rate').value, self._publish)

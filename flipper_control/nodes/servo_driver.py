@@ -33,7 +33,13 @@ from flipper_control.hardware.protocol import error_names
 from flipper_control.hardware.realtime import make_process_realtime
 from flipper_control.hardware.serial_link import SerialLink
 from flipper_control.model.geometry import config_dir
-from flipper_control.nodes.common import declare_executor, describe, run_node
+from flipper_control.namespace import DRIVER_STATUS_SUFFIX
+from flipper_control.nodes.common import (
+    declare_executor,
+    describe,
+    port_or_mock_link,
+    run_node,
+)
 from flipper_interfaces_msgs.msg import FlipperCommand
 
 AUTOSTART_RETRY_S = 1.0
@@ -51,6 +57,7 @@ class ServoDriver(LifecycleNode):
         super().__init__('servo_driver')
         self._declare_parameters()
         declare_executor(self)
+        self.port = port_or_mock_link(self, self.get_parameter('port').value)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.core: DriverCore | None = None
         self.io: DriverIO | None = None
@@ -72,7 +79,8 @@ class ServoDriver(LifecycleNode):
 
     def _declare_parameters(self) -> None:
         declare = self.declare_parameter
-        declare('port', '/tmp/flipper_maestro', describe('serial device', True))
+        declare('port', '', describe("serial device; '' = the mock's link for this namespace "
+                                     '(/tmp/flipper_maestro[_<robot>])', True))
         declare('baud', 115200, describe('baud rate', True, int_range=(9600, 200000)))
         declare('calibration_file', str(config_dir() / 'calibration.yaml'),
                 describe('calibration YAML', True))
@@ -155,7 +163,7 @@ class ServoDriver(LifecycleNode):
     # Lifecycle transitions (ros2_control's hardware pattern).
     def on_configure(self, state: State) -> TransitionCallbackReturn:
         get = self.get_parameter
-        link = SerialLink(get('port').value, get('baud').value)
+        link = SerialLink(self.port, get('baud').value)
         try:
             calibration = load_calibration(get('calibration_file').value)
             link.open()
@@ -332,8 +340,8 @@ class ServoDriver(LifecycleNode):
             logger.info(text)
 
     def _diagnostics(self) -> None:
-        status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: maestro',
-                                  hardware_id=f'maestro@{self.get_parameter("port").value}')
+        status = DiagnosticStatus(name=self.get_fully_qualified_name() + DRIVER_STATUS_SUFFIX,
+                                  hardware_id=f'pololu_maestro@{self.port}')
         values = self._diagnostic_values(status)
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         array = DiagnosticArray(status=[status])

@@ -21,7 +21,14 @@ import time
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 
+from flipper_control.hardware.pty_port import mock_link_path
 from flipper_control.model.geometry import config_dir
+from flipper_control.namespace import (
+    namespace_ros_args,
+    NamespaceError,
+    robot_name,
+    robot_namespace,
+)
 from flipper_control.nodes.common import (
     check_params_files,
     ConfigurationError,
@@ -44,30 +51,32 @@ class Child:
     process: subprocess.Popen | None = None
 
 
-def node_command(name: str, params_file: Path, *params: str) -> list[str]:
+def node_command(name: str, namespace: str, params_file: Path | None, *params: str) -> list[str]:
     arguments = [sys.executable, '-m', f'flipper_control.nodes.{name}', '--ros-args',
-                 '--params-file', str(params_file)]
+                 *namespace_ros_args(namespace)]
+    if params_file is not None:
+        arguments += ['--params-file', str(params_file)]
     for param in params:
         arguments += ['-p', param]
     return arguments
 
 
 def children(args: argparse.Namespace, run_dir: Path) -> list[Child]:
-    params = Path(args.params_file)
+    params, namespace = Path(args.params_file), args.namespace
     port = args.hardware or args.link
     result = []
     if not args.hardware:
-        result.append(Child('mock_hardware', node_command('mock_hardware', params,
+        result.append(Child('mock_hardware', node_command('mock_hardware', namespace, params,
                                                           f'link_path:={args.link}')))
     result += [
-        Child('servo_driver', node_command('servo_driver', params, f'port:={port}',
+        Child('servo_driver', node_command('servo_driver', namespace, params, f'port:={port}',
                                            'autostart:=true')),
-        Child('gait_phase', node_command('gait_phase', params)),
-        Child('estimator', node_command('estimator', params)),
+        Child('gait_phase', node_command('gait_phase', namespace, params)),
+        Child('estimator', node_command('estimator', namespace, params)),
     ]
     if args.record:
-        result.append(Child('recorder', [sys.executable, '-m', 'flipper_control.nodes.recorder',
-                                         '--ros-args', '-p', f'output:={run_dir / "bag"}']))
+        result.append(Child('recorder', node_command('recorder', namespace, None,
+                                                     f'output:={run_dir / "bag"}')))
     return result
 
 
@@ -150,6 +159,11 @@ def last_log_line(path: Path) -> str:
 
 def check_arguments(args: argparse.Namespace) -> str | None:
     """Return why the node set cannot start with these arguments, or None."""
+    try:
+        args.namespace = robot_namespace(args.namespace)
+    except NamespaceError as error:
+        return str(error)
+    args.link = args.link or mock_link_path(robot_name(args.namespace))
     if not (math.isfinite(args.stall_timeout) and args.stall_timeout > 0):
         return f'--stall-timeout must be a number of seconds > 0, got {args.stall_timeout}'
     try:
@@ -171,8 +185,10 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='bringup', description=__doc__.splitlines()[0])
     parser.add_argument('--hardware', metavar='PORT',
                         help='drive a real Maestro on PORT (e.g. /dev/ttyACM0), not the mock')
-    parser.add_argument('--link', default='/tmp/flipper_maestro',
-                        help="the mock's pty symlink (default /tmp/flipper_maestro)")
+    parser.add_argument('--namespace', default='', metavar='NAME',
+                        help='run the set under this ROS namespace (one per robot, e.g. robot1)')
+    parser.add_argument('--link', default='', help="the mock's pty symlink (default "
+                        f'{mock_link_path()}, or {mock_link_path("<robot>")} with --namespace)')
     parser.add_argument('--params-file', default=str(config_dir() / 'flipper_params.yaml'))
     parser.add_argument('--demo', action='store_true',
                         help='run the mock swim demo (forward, turn, stop), then exit')
@@ -192,12 +208,14 @@ def main(argv: list[str] | None = None) -> int:
     if problem:
         print(f'bringup: error: {problem}', file=sys.stderr)
         return 2
-    run_dir = Path(args.runs_dir) / time.strftime('run-%Y%m%d-%H%M%S')
+    robot = robot_name(args.namespace)
+    run_dir = Path(args.runs_dir) / time.strftime(f'run-{robot}{"-" * bool(robot)}%Y%m%d-%H%M%S')
     supervisor = Supervisor(children(args, run_dir), run_dir / 'logs')
     prefer_udp_transport()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     try:
-        supervisor.watch = LivenessWatch([c.name for c in supervisor.members], args.stall_timeout)
+        supervisor.watch = LivenessWatch([c.name for c in supervisor.members], args.namespace,
+                                         args.stall_timeout)
         return _run(args, run_dir, supervisor)
     finally:
         supervisor.watch.close()
@@ -205,13 +223,17 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _supervise(supervisor: Supervisor, stop: dict) -> int:
-    """Wait for Ctrl-C or a failure; say the driver's configure problem once as it changes."""
-    said = ''
+    """Wait for Ctrl-C or a failure; say when the set is up, and the driver's problems."""
+    said, up = '', False
     while not stop['requested']:
         failure = supervisor.failure()
         if failure:
             print(f'bringup: {failure}', file=sys.stderr, flush=True)
             return 1
+        if not up and supervisor.watch.all_heard():
+            up = True
+            print(f'bringup: all nodes up ({", ".join(supervisor.watch.watched)} heard)',
+                  flush=True)
         problem = supervisor.watch.driver_problem
         if problem and problem != said:
             print(f'bringup: servo_driver: {problem}', file=sys.stderr, flush=True)
@@ -242,7 +264,7 @@ def _run(args: argparse.Namespace, run_dir: Path, supervisor: Supervisor) -> int
     try:
         if args.demo:
             from flipper_control.tools.demo import run_demo
-            code = run_demo(run_dir, stop, supervisor)
+            code = run_demo(run_dir, stop, supervisor, args.namespace)
         else:
             code = _supervise(supervisor, stop)
     finally:

@@ -11,6 +11,7 @@ from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
+from flipper_control.namespace import driver_status
 from flipper_control.plots import ESTIMATE_COLUMNS, estimate_row, plot_estimates
 from flipper_interfaces_msgs.action import Swim
 from flipper_interfaces_msgs.msg import FlipperEstimate, GaitParams, GaitState
@@ -25,9 +26,9 @@ class Stopped(Exception):
 
 
 class DemoClient:
-    def __init__(self, stop: dict, supervisor) -> None:
-        self.stop, self.supervisor = stop, supervisor
-        self.node = rclpy.create_node('flipper_demo')
+    def __init__(self, stop: dict, supervisor, namespace: str) -> None:
+        self.stop, self.supervisor, self.namespace = stop, supervisor, namespace
+        self.node = rclpy.create_node('flipper_demo', namespace=namespace or '/')
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self.t0 = time.monotonic()
@@ -37,7 +38,7 @@ class DemoClient:
         self.mock: dict[str, float] = {}
         self.node.create_subscription(FlipperEstimate, 'flipper/estimate', self._on_estimate, 50)
         self.node.create_subscription(GaitState, 'flipper/gait_state', self._on_state, 50)
-        self.node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diag, 10)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
         self.node.create_subscription(JointState, 'mock/joint_states', self._on_mock, 10)
         self.swim = ActionClient(self.node, Swim, 'flipper/swim')
         self.set_gait = self.node.create_client(SetGait, 'flipper/set_gait')
@@ -49,7 +50,9 @@ class DemoClient:
         self.phases.append((time.monotonic() - self.t0, m.phase))
 
     def _on_diag(self, m: DiagnosticArray) -> None:
-        self.diagnostics = {kv.key: kv.value for kv in m.status[0].values}
+        status = driver_status(m, self.namespace)
+        if status is not None:
+            self.diagnostics = {kv.key: kv.value for kv in status.values}
 
     def _on_mock(self, m: JointState) -> None:
         self.mock = dict(zip(m.name, m.position))
@@ -114,9 +117,9 @@ def _write_outputs(run_dir: Path, client: DemoClient) -> list[Path]:
                            'flipper_control mock swim demo', 'demo.png')]
 
 
-def run_demo(run_dir: Path, stop: dict, supervisor) -> int:
+def run_demo(run_dir: Path, stop: dict, supervisor, namespace: str = '') -> int:
     """Drive the demo; return the exit code for bringup."""
-    client = DemoClient(stop, supervisor)   # rclpy is bringup's, initialised and shut down there
+    client = DemoClient(stop, supervisor, namespace)   # rclpy is bringup's (init, shutdown)
     try:
         client.spin_until(lambda: client.diagnostics.get('active') == 'True', 45.0,
                           'servo_driver to become active')

@@ -2,16 +2,22 @@
 
 import argparse
 import math
+import signal
 import sys
 import time
 
+from action_msgs.msg import GoalStatus
 from diagnostic_msgs.msg import DiagnosticArray
 import rclpy
 from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
+from flipper_control.namespace import driver_status, NamespaceError, robot_namespace
 from flipper_control.nodes.common import prefer_udp_transport
+from flipper_control.tools import EARLY_SIGNALS
 from flipper_interfaces_msgs.action import Swim
 from flipper_interfaces_msgs.msg import FlipperEstimate, GaitParams, GaitState
 from flipper_interfaces_msgs.srv import SetGait
@@ -19,6 +25,11 @@ from flipper_interfaces_msgs.srv import SetGait
 PHASES = ('IDLE', 'PUSH', 'GLIDE', 'RECOVER', 'HOLD')
 MODES = {'stop': GaitParams.MODE_STOP, 'swim': GaitParams.MODE_SWIM, 'hold': GaitParams.MODE_HOLD}
 CALL_ATTEMPT_S = 1.0
+SPIN_S = 0.05   # a signal is acted on within this (Python runs its handler between spins)
+# After a cancel: the gait parks at the end of the push or within 1 s (gait/machine.py
+# MAX_STOP_DELAY_S), then the result comes back; a second signal stops waiting.
+PARK_WAIT_S = 5.0
+EXIT_INTERRUPTED = 130   # 128 + SIGINT, as shells report a Ctrl-C
 TRIGGERS = {'start': 'flipper/start', 'stop': 'flipper/stop', 'estop': 'estop',
             'reset-estop': 'reset_estop'}
 
@@ -27,16 +38,40 @@ class CtlError(Exception):
     """A one-line failure for the operator."""
 
 
+class Interrupted(Exception):
+    """SIGINT or SIGTERM arrived while flipperctl was waiting."""
+
+
 class Ctl:
-    def __init__(self, timeout: float) -> None:
+    """flipperctl's node, with its own SIGINT/SIGTERM handling.
+
+    rclpy's handler would shut the context down, and a goal could then not be cancelled.
+    """
+
+    def __init__(self, timeout: float, namespace: str) -> None:
         self.timeout = timeout
-        self.node = rclpy.create_node('flipperctl')
+        self.namespace = namespace
+        self.signals = EARLY_SIGNALS   # appended to by the handlers (early and on_signal)
+        self.handled = 0   # signals acted on so far
+        self.node = rclpy.create_node('flipperctl', namespace=namespace or '/')
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
 
+    def on_signal(self, signum: int, _frame) -> None:
+        self.signals.append(signum)
+
+    def spin_until(self, done, timeout: float) -> bool:
+        """Spin until done() or timeout; raise Interrupted on a signal not yet acted on."""
+        deadline = time.monotonic() + timeout
+        while not done() and time.monotonic() < deadline:
+            if len(self.signals) > self.handled:
+                self.handled = len(self.signals)
+                raise Interrupted
+            self.executor.spin_once(timeout_sec=SPIN_S)
+        return done()
+
     def wait(self, future, what: str):
-        self.executor.spin_until_future_complete(future, timeout_sec=self.timeout)
-        if not future.done():
+        if not self.spin_until(future.done, self.timeout):
             raise CtlError(f'no answer from {what} within {self.timeout:g} s')
         return future.result()
 
@@ -47,25 +82,19 @@ class Ctl:
         is idempotent, so a retry is safe.
         """
         client = self.node.create_client(kind, name)
-        if not client.wait_for_service(timeout_sec=self.timeout):
-            raise CtlError(f'service {name} is not available (is bringup running?)')
+        if not self.spin_until(client.service_is_ready, self.timeout):
+            raise CtlError(f'service {self.resolve(name)} is not available (is bringup '
+                           'running?)')
         deadline = time.monotonic() + self.timeout
         while time.monotonic() < deadline:
             future = client.call_async(request)
-            self.executor.spin_until_future_complete(future, timeout_sec=min(
-                CALL_ATTEMPT_S, max(deadline - time.monotonic(), 0.01)))
-            if future.done():
+            if self.spin_until(future.done, min(CALL_ATTEMPT_S, deadline - time.monotonic())):
                 return future.result()
             client.remove_pending_request(future)
-        raise CtlError(f'no answer from {name} within {self.timeout:g} s')
+        raise CtlError(f'no answer from {self.resolve(name)} within {self.timeout:g} s')
 
-    def latest(self, kind, topic: str, wait_s: float):
-        box = []
-        self.node.create_subscription(kind, topic, box.append, 10)
-        deadline = time.monotonic() + wait_s
-        while not box and time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.05)
-        return box[-1] if box else None
+    def resolve(self, name: str) -> str:
+        return self.node.resolve_service_name(name)
 
 
 def gait_from_args(args: argparse.Namespace) -> GaitParams:
@@ -106,10 +135,21 @@ def _stroke_count(text: str) -> int:
     return count
 
 
+def _positive_rate(text: str) -> float:
+    try:
+        rate = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+    if not (math.isfinite(rate) and 1.0 <= rate <= 1000.0):
+        raise argparse.ArgumentTypeError(f'{rate:g} is outside 1..1000 Hz')
+    return rate
+
+
 def _swim(ctl: Ctl, args) -> int:
     client = ActionClient(ctl.node, Swim, 'flipper/swim')
-    if not client.wait_for_server(timeout_sec=ctl.timeout):
-        raise CtlError('action flipper/swim is not available (is bringup running?)')
+    if not ctl.spin_until(client.server_is_ready, ctl.timeout):
+        raise CtlError(f'action {ctl.resolve("flipper/swim")} is not available (is bringup '
+                       'running?)')
     goal = Swim.Goal(params=gait_from_args(args), strokes=args.strokes)
     goal.params.mode = GaitParams.MODE_SWIM
 
@@ -124,41 +164,120 @@ def _swim(ctl: Ctl, args) -> int:
         raise CtlError('swim goal rejected (see gait_phase log for the reason)')
     result_future = handle.get_result_async()
     try:
-        while not result_future.done():
-            ctl.executor.spin_once(timeout_sec=0.1)
-    except KeyboardInterrupt:
-        print('\n  cancelling: the gait finishes at a safe point and parks')
-        ctl.wait(handle.cancel_goal_async(), 'cancel')
-        while not result_future.done():
-            ctl.executor.spin_once(timeout_sec=0.1)
-    result = result_future.result().result
-    print(f'\n{result.message}: {result.strokes_completed} strokes, predicted '
-          f'{result.predicted_distance * 100:.1f} cm')
+        ctl.spin_until(result_future.done, math.inf)
+    except Interrupted:
+        return _cancel(ctl, handle, result_future)
+    _print_result(result_future.result().result)
     return 0
 
 
+def _cancel(ctl: Ctl, handle, result_future) -> int:
+    """Cancel the goal after a signal, wait (bounded) for the gait to park, exit 130."""
+    print(f'\n  {signal.Signals(ctl.signals[-1]).name}: cancelling; the gait finishes at a '
+          'safe point and parks', flush=True)
+    try:
+        cancel = handle.cancel_goal_async()
+        answered = ctl.spin_until(cancel.done, ctl.timeout)
+        parked = answered and ctl.spin_until(result_future.done, PARK_WAIT_S)
+    except Interrupted:
+        print('  second signal: not waiting for the park', file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if not answered:
+        print(f'flipperctl: error: no answer to the cancel within {ctl.timeout:g} s; the robot '
+              'may still swim (flipperctl estop stops it)', file=sys.stderr)
+    elif not parked:
+        print(f'flipperctl: error: the goal did not end within {PARK_WAIT_S:g} s of the '
+              'cancel (flipperctl estop stops it)', file=sys.stderr)
+    else:
+        outcome = result_future.result()
+        _print_result(outcome.result, '' if outcome.status == GoalStatus.STATUS_CANCELED
+                      else f' (goal status {outcome.status}, not cancelled)')
+    return EXIT_INTERRUPTED
+
+
+def _print_result(result: Swim.Result, note: str = '') -> None:
+    print(f'\n{result.message}: {result.strokes_completed} strokes, predicted '
+          f'{result.predicted_distance * 100:.1f} cm{note}', flush=True)
+
+
+def _listen(ctl: Ctl) -> dict:
+    """Subscribe to the three status sources; return topic -> latest message (filled by spin)."""
+    heard: dict = {}
+
+    def keep(topic: str):
+        return lambda message: heard.__setitem__(topic, message)
+
+    def keep_driver(message: DiagnosticArray) -> None:
+        status = driver_status(message, ctl.namespace)   # other robots share /diagnostics
+        if status is not None:
+            heard['/diagnostics'] = status
+    ctl.node.create_subscription(GaitState, 'flipper/gait_state', keep('gait_state'), 10)
+    ctl.node.create_subscription(FlipperEstimate, 'flipper/estimate', keep('estimate'), 10)
+    ctl.node.create_subscription(DiagnosticArray, '/diagnostics', keep_driver, 10)
+    return heard
+
+
+STATUS_SOURCES = {'gait_state': 'flipper/gait_state (is gait_phase running?)',
+                  '/diagnostics': '/diagnostics from the driver (is servo_driver running?)',
+                  'estimate': 'flipper/estimate (is the estimator running?)'}
+
+
 def _status(ctl: Ctl, args) -> int:
-    state = ctl.latest(GaitState, 'flipper/gait_state', ctl.timeout)
-    diagnostics = ctl.latest(DiagnosticArray, 'diagnostics', 1.5)
-    estimate = ctl.latest(FlipperEstimate, 'flipper/estimate', 1.0)
-    if state is None:
-        raise CtlError('no flipper/gait_state (is gait_phase running?)')
+    """Wait up to --timeout for every source (discovery included), then say what is missing."""
+    heard = _listen(ctl)
+    ctl.spin_until(lambda: len(heard) == len(STATUS_SOURCES), ctl.timeout)
+    if 'gait_state' in heard:
+        _print_gait(heard['gait_state'])
+    if '/diagnostics' in heard:
+        status = heard['/diagnostics']
+        values = ', '.join(f'{kv.key}={kv.value}' for kv in status.values)
+        print(f'driver: {status.message}; {values}')
+    if 'estimate' in heard:
+        _print_estimate(heard['estimate'])
+    missing = [text for source, text in STATUS_SOURCES.items() if source not in heard]
+    for text in missing:
+        print(f'flipperctl: nothing on {text} within {ctl.timeout:g} s', file=sys.stderr)
+    return 1 if missing else 0
+
+
+def _print_gait(state: GaitState) -> None:
     p = state.params
     print(f'gait: {PHASES[state.phase]} stroke {state.stroke} ({state.phase_elapsed:.2f}/'
           f'{state.phase_duration:.2f} s); preset {p.preset or "-"}; left '
           f'{math.degrees(p.left_spread):.0f} deg, right {math.degrees(p.right_spread):.0f} deg, '
           f'push {p.push_velocity:.2f} rad/s')
-    if diagnostics is not None:
-        for status in diagnostics.status:
-            values = ', '.join(f'{kv.key}={kv.value}' for kv in status.values)
-            print(f'driver: {status.message}; {values}')
-    else:
-        print('driver: no diagnostics')
-    if estimate is not None:
-        print(f'estimate: thrust {estimate.total_thrust:.3f} N, drag {estimate.total_drag:.3f} N,'
-              f' yaw moment {estimate.yaw_moment:.4f} N*m, area '
-              f'{(estimate.left.area + estimate.right.area) * 1e4:.1f} cm^2')
-    return 0
+
+
+def _print_estimate(estimate: FlipperEstimate) -> None:
+    print(f'estimate: thrust {estimate.total_thrust:.3f} N, drag {estimate.total_drag:.3f} N, '
+          f'yaw moment {estimate.yaw_moment:.4f} N*m, area '
+          f'{(estimate.left.area + estimate.right.area) * 1e4:.1f} cm^2')
+
+
+DEADMAN_RATE_HZ = 10.0   # well inside the driver's estop_lock_timeout_s (0.5 s by default)
+DEADMAN_STOP_REPEATS = 3   # a final "stop" sent a few times: one lost sample must not matter
+
+
+def _deadman(ctl: Ctl, args) -> int:
+    """Hold the robot's estop_lock released while running; engage it on a signal.
+
+    The driver engages its e-stop when this goes silent (the link drops, the laptop sleeps)
+    or true; it stays engaged until reset-estop, with this running again.
+    """
+    publisher = ctl.node.create_publisher(Bool, 'estop_lock', 10)
+    period = 1.0 / args.rate
+    print(f'deadman: estop_lock released at {args.rate:g} Hz on '
+          f'{ctl.node.resolve_topic_name("estop_lock")}; Ctrl-C engages the e-stop', flush=True)
+    try:
+        while True:
+            publisher.publish(Bool(data=False))
+            ctl.spin_until(lambda: False, period)
+    except Interrupted:
+        for _ in range(DEADMAN_STOP_REPEATS):
+            publisher.publish(Bool(data=True))
+            ctl.executor.spin_once(timeout_sec=SPIN_S)
+        print('deadman: e-stop engaged (estop_lock true)', flush=True)
+        return EXIT_INTERRUPTED
 
 
 def _trigger(ctl: Ctl, args) -> int:
@@ -183,6 +302,8 @@ def _gait_flags(parser: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='flipperctl', description=__doc__)
     parser.add_argument('--timeout', type=float, default=5.0, help='seconds to wait for nodes')
+    parser.add_argument('--namespace', default='', metavar='NAME',
+                        help="the robot's namespace (bringup --namespace NAME); default: none")
     sub = parser.add_subparsers(dest='command', required=True)
     for name in TRIGGERS:
         sub.add_parser(name).set_defaults(run=_trigger)
@@ -194,19 +315,35 @@ def build_parser() -> argparse.ArgumentParser:
     swim.set_defaults(run=_swim)
     sub.add_parser('status', help='gait state, driver diagnostics, last estimate').set_defaults(
         run=_status)
+    deadman = sub.add_parser('deadman', help='keep estop_lock released until Ctrl-C (which '
+                             'engages the e-stop); the robot stops when this goes silent')
+    deadman.add_argument('--rate', type=_positive_rate, default=DEADMAN_RATE_HZ,
+                         help=f'messages per second (default {DEADMAN_RATE_HZ:g})')
+    deadman.set_defaults(run=_deadman)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        namespace = robot_namespace(args.namespace)
+    except NamespaceError as error:
+        parser.error(str(error))
     prefer_udp_transport()
-    rclpy.init()
-    ctl = Ctl(args.timeout)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    ctl = Ctl(args.timeout, namespace)
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, ctl.on_signal)
     try:
         return args.run(ctl, args)
     except CtlError as error:
         print(f'flipperctl: error: {error}', file=sys.stderr)
         return 1
+    except Interrupted:
+        print(f'flipperctl: interrupted by {signal.Signals(ctl.signals[-1]).name}',
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
     finally:
         ctl.node.destroy_node()
         rclpy.try_shutdown()

@@ -13,12 +13,14 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from flipper_control.namespace import driver_status_name
 from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate, GaitState
 
-# Node name -> topics it publishes at >= 2 Hz in every state (docs/operating.md).
+# Node name -> topics it publishes at >= 2 Hz in every state (docs/operating.md); relative
+# names resolve in the robot's namespace. The driver's own status on /diagnostics counts too.
 HEARTBEATS = {
     'mock_hardware': (('mock/joint_states', JointState),),
-    'servo_driver': (('diagnostics', DiagnosticArray), ('joint_states', JointState)),
+    'servo_driver': (('/diagnostics', DiagnosticArray), ('joint_states', JointState)),
     'gait_phase': (('flipper/gait_state', GaitState), ('flipper/command', FlipperCommand)),
     'estimator': (('flipper/estimate', FlipperEstimate),),
 }
@@ -29,7 +31,8 @@ FIRST_HEARTBEAT_S = 30.0   # start-up: four rclpy imports on two cores take ~5 s
 class LivenessWatch:
     """Heartbeats of the watched nodes, heard on a thread of its own."""
 
-    def __init__(self, names: list[str], stall_timeout_s: float = DEFAULT_STALL_TIMEOUT_S,
+    def __init__(self, names: list[str], namespace: str = '',
+                 stall_timeout_s: float = DEFAULT_STALL_TIMEOUT_S,
                  first_heartbeat_s: float = FIRST_HEARTBEAT_S) -> None:
         self.stall_timeout_s = stall_timeout_s
         self.first_heartbeat_s = first_heartbeat_s
@@ -37,11 +40,13 @@ class LivenessWatch:
         self.started = time.monotonic()
         self.last_heard: dict[str, float] = {}
         self.driver_problem = ''   # the driver's diagnostics message while it is ERROR
-        self.node = Node('bringup')
+        self.driver_status = driver_status_name(namespace)
+        self.node = Node('bringup', namespace=namespace or '/')
         for name in self.watched:
             for topic, kind in HEARTBEATS[name]:
-                self.node.create_subscription(kind, topic, self._heard(name), 10)
-        self.node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics, 10)
+                if kind is not DiagnosticArray:
+                    self.node.create_subscription(kind, topic, self._heard(name), 10)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, name='liveness', daemon=True)
@@ -54,8 +59,10 @@ class LivenessWatch:
         return on_message
 
     def _on_diagnostics(self, message: DiagnosticArray) -> None:
+        """Hear this robot's driver only: other robots share /diagnostics."""
         for status in message.status:
-            if status.name.endswith(': maestro'):
+            if status.name == self.driver_status:
+                self.last_heard['servo_driver'] = time.monotonic()
                 error = status.level[0] >= DiagnosticStatus.ERROR[0]
                 self.driver_problem = status.message if error else ''
 
@@ -67,6 +74,10 @@ class LivenessWatch:
         """Return the silent nodes now (see silent_nodes)."""
         return silent_nodes(self.watched, dict(self.last_heard), self.started, time.monotonic(),
                             self.stall_timeout_s, self.first_heartbeat_s)
+
+    def all_heard(self) -> bool:
+        """Tell whether every watched node has been heard at least once (the set is up)."""
+        return set(self.watched) <= set(self.last_heard)
 
     def close(self) -> None:
         self._running = False

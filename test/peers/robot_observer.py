@@ -1,0 +1,51 @@
+"""Throwaway peer on the robot's side: print one JSON line per event, with time.time().
+
+Events: {"event": "pulses", "on": bool} when the mock's spread channels gain or lose
+pulses, {"event": "lock"} for the first estop_lock message after silence (argv[1] s).
+"""
+
+import json
+import math
+import sys
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+
+
+def main() -> None:
+    silence_s = float(sys.argv[1])
+    rclpy.init()
+    node = rclpy.create_node('test_robot_observer')
+    state = {'pulses': None, 'lock_heard': -math.inf}
+
+    def say(**event) -> None:
+        print(json.dumps({'t': time.time(), **event}), flush=True)
+
+    def on_mock(message: JointState) -> None:
+        pulses = any(math.isfinite(p) for p in message.position)
+        if pulses != state['pulses']:
+            state['pulses'] = pulses
+            say(event='pulses', on=pulses)
+
+    def on_lock(_message: Bool) -> None:
+        now = time.monotonic()
+        if now - state['lock_heard'] > silence_s:
+            say(event='lock')
+        state['lock_heard'] = now
+
+    node.create_subscription(JointState, 'mock/joint_states', on_mock, 10)
+    node.create_subscription(Bool, 'estop_lock', on_lock, 10)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
