@@ -1,10 +1,12 @@
 """ament_python package of flipper_control; executables land in lib/flipper_control."""
 
 from glob import glob
+from xml.etree import ElementTree
 
 from setuptools import find_packages, setup
 
 PACKAGE = 'flipper_control'
+VERSION = ElementTree.parse('package.xml').getroot().findtext('version')   # its one owner
 
 # Executable name = node name = file name (see DESIGN.md).
 EXECUTABLES = {
@@ -24,12 +26,12 @@ EXECUTABLES = {
 
 setup(
     name=PACKAGE,
-    version='0.1.0',
+    version=VERSION,
     packages=find_packages(include=[PACKAGE, PACKAGE + '.*']),
     package_data={PACKAGE: ['py.typed', 'schemas/*.schema.json']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
-        ('share/' + PACKAGE, ['package.xml']),
+        ('share/' + PACKAGE, ['package.xml', 'LICENSE', 'CHANGELOG.rst']),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.rules')),
         ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
     ],

@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>flipper_interfaces_msgs</name>
-  <version>0.1.0</version>
+  <version>0.2.0</version>
   <description>Messages, services and actions of flipper_control, the frog-inspired spreading-flipper swimmer.</description>
   <maintainer email="maintainers@flipper-control.dev">flipper_control maintainers</maintainer>
   <license>Apache-2.0</license>

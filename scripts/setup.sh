@@ -67,7 +67,7 @@ build_inputs() {
   # Everything whose change needs a colcon build (Python code is symlinked, not copied).
   cd "$ROOT"
   {
-    ls package.xml setup.py setup.cfg flipper_interfaces_msgs/package.xml \
+    ls package.xml setup.py setup.cfg LICENSE CHANGELOG.rst flipper_interfaces_msgs/package.xml \
        flipper_interfaces_msgs/CMakeLists.txt
     find resource config launch flipper_interfaces_msgs/msg flipper_interfaces_msgs/srv \
        flipper_interfaces_msgs/action -type f -not -path '*/__pycache__/*' 2>/dev/null
