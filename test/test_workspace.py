@@ -1,5 +1,6 @@
-"""The repository inside a standard colcon workspace (ws/src/flipper_control) builds both
-packages with the one command docs/deployment.md gives.
+"""A standard colcon workspace with the repository under src/ builds both packages.
+
+With the one command docs/deployment.md gives.
 """
 
 import os
