@@ -10,7 +10,7 @@ VERSION = ElementTree.parse('package.xml').getroot().findtext('version')   # its
 
 # Executable name = node name = file name (see DESIGN.md).
 EXECUTABLES = {
-    'flipper_model': 'flipper_control.model.cli:main',
+    'flipper_model': 'flipper_control.tools.model_cli:main',
     'mock_hardware': 'flipper_control.nodes.mock_hardware:main',
     'servo_driver': 'flipper_control.nodes.servo_driver:main',
     'gait_phase': 'flipper_control.nodes.gait_phase:main',

@@ -34,22 +34,18 @@ import yaml
 from flipper_control.bag.errors import BagError
 from flipper_control.bag.reader import BagReader
 from flipper_control.bag.writer import BagWriter
-from flipper_control.gait.machine import GaitMachine, MAX_STOP_DELAY_S, PHASE_IDLE
-from flipper_control.gait.params import (
-    apply_limits,
-    Gait,
-    GaitError,
-    GaitLimits,
-    load_presets,
-    MAX_PHASE_S,
-    MIN_SWING_PHASE_S,
-)
+from flipper_control.gait.errors import GaitError
+from flipper_control.gait.machine import GaitMachine, MAX_STOP_DELAY_S
+from flipper_control.gait.params import apply_limits, Gait, GaitLimits, load_presets
 from flipper_control.hardware.calibration import load_calibration
 from flipper_control.hardware.driver_core import DriverCore, FEEDBACK_REPLY_LENGTH
 from flipper_control.hardware.errors import CalibrationError
 from flipper_control.model.errors import ModelError
 from flipper_control.model.estimate import estimate_pair
-from flipper_control.model.geometry import config_dir, load_geometry
+from flipper_control.model.geometry import load_geometry
+from flipper_control.model.stroke import MAX_PHASE_S, MIN_SWING_PHASE_S
+from flipper_control.phases import Phase
+from flipper_control.yaml_file import config_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = config_dir()
@@ -273,7 +269,7 @@ def gait_surface(cases: int) -> Outcome:
     def check(case, outcome: Outcome) -> None:
         mode, values, stop_at, dt = case
         try:
-            gait, _ = apply_limits(Gait(mode, '', *values), limits)
+            gait, _ = apply_limits(Gait(*values, mode=mode), limits)   # stroke fields in order
         except GaitError as error:
             outcome.rejected += 1
             if not str(error):
@@ -292,7 +288,7 @@ def gait_surface(cases: int) -> Outcome:
                 outcome.fail(f'output {output} out of bounds for {gait}')
                 return
             now += dt
-        if machine.phase != PHASE_IDLE and gait.mode != 2:
+        if machine.phase != Phase.IDLE and gait.mode != 2:
             outcome.fail(f'not parked {PARK_BOUND_S:g} s after a stop: {gait}')
 
     return run_cases(Outcome('gait core'), cases, strategy, check)

@@ -4,7 +4,9 @@ from pathlib import Path
 
 import numpy as np
 
-PHASE_COLOURS = {1: ('PUSH', '#f4a582'), 2: ('GLIDE', '#92c5de'), 3: ('RECOVER', '#d9d9d9')}
+from flipper_control.phases import Phase, phase_name
+
+PHASE_COLOURS = {Phase.PUSH: '#f4a582', Phase.GLIDE: '#92c5de', Phase.RECOVER: '#d9d9d9'}
 
 
 def _shade(axes, time: np.ndarray, phase: np.ndarray) -> None:
@@ -14,8 +16,9 @@ def _shade(axes, time: np.ndarray, phase: np.ndarray) -> None:
     starts, ends = np.r_[0, edges], np.r_[edges, len(time) - 1]
     labelled = set()
     for start, end in zip(starts, ends):
-        name, colour = PHASE_COLOURS.get(int(phase[start]), (None, None))
-        if name:
+        colour = PHASE_COLOURS.get(int(phase[start]))
+        name = phase_name(int(phase[start]))
+        if colour:
             axes.axvspan(time[start], time[end], color=colour, alpha=0.35, lw=0,
                          label=None if name in labelled else name)
             labelled.add(name)

@@ -9,6 +9,7 @@ unique channels) stay in the loaders.
 from functools import cache
 import json
 import math
+import os
 from pathlib import Path
 
 from jsonschema import Draft202012Validator
@@ -16,6 +17,18 @@ from jsonschema.exceptions import best_match
 import yaml
 
 SCHEMA_DIR = Path(__file__).parent / 'schemas'
+
+
+def config_dir() -> Path:
+    """Return config/: the installed share folder if the package is installed, else the tree's."""
+    env = os.environ.get('FLIPPER_CONFIG_DIR')
+    if env:
+        return Path(env)
+    source_tree = Path(__file__).resolve().parents[1] / 'config'
+    if source_tree.is_dir():
+        return source_tree
+    from ament_index_python.packages import get_package_share_directory
+    return Path(get_package_share_directory('flipper_control')) / 'config'
 
 
 @cache

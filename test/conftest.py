@@ -33,8 +33,44 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 
 
+def _interfaces_built() -> bool:
+    try:
+        from flipper_interfaces_msgs.msg import FlipperCommand  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+INTERFACES_BUILT = _interfaces_built()
+_left_out: list[str] = []
+
+
+def pytest_ignore_collect(collection_path: Path, config: pytest.Config) -> bool | None:
+    """Without the colcon install tree, leave out the modules that need it to import.
+
+    The unit tests (`-m unit`) then run on a fresh clone with only the venv; every other
+    module needs scripts/setup.sh's build, and is named in the report header as left out.
+    """
+    if INTERFACES_BUILT or collection_path.suffix != '.py' or not collection_path.name.startswith(
+            'test_'):
+        return None
+    import importlib
+    try:
+        importlib.import_module(collection_path.stem)
+    except (ImportError, OSError, AttributeError) as error:   # OSError: no AMENT_PREFIX_PATH
+        if not any(word in str(error) for word in ('flipper_interfaces_msgs', 'AMENT_PREFIX')):
+            raise
+        _left_out.append(collection_path.stem)
+        return True
+    return None
+
+
 def pytest_report_header(config: pytest.Config) -> str:
-    return f'ROS_DOMAIN_ID={ROS_DOMAIN_ID} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST'
+    header = f'ROS_DOMAIN_ID={ROS_DOMAIN_ID} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST'
+    if not INTERFACES_BUILT:
+        header += ('\nno colcon install tree (flipper_interfaces_msgs not built): only modules '
+                   'that import without it are collected; scripts/setup.sh builds it')
+    return header
 
 
 @pytest.fixture

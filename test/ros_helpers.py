@@ -55,6 +55,91 @@ class NodeProcess:
         self._log.close()
 
 
+POLL_S = 0.05   # how often a wait re-checks a file another process writes
+
+
+def wait_for(condition: Callable[[], bool], timeout: float, what: str,
+             action: Callable[[], object] | None = None) -> None:
+    """Poll condition (calling action between polls) until true; TimeoutError names what.
+
+    For state outside DDS (a file, a child's output); spin_until is the one for topics.
+    """
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f'timed out after {timeout:.1f} s waiting for {what}')
+        if action is not None:
+            action()
+        time.sleep(POLL_S)
+
+
+def wait_for_path(path: Path, timeout: float = 30.0) -> None:
+    """Wait for a path another process creates (the mock's pty link, a bag file)."""
+    wait_for(Path(path).exists, timeout, f'{path} to appear')
+
+
+def wait_for_output(process: 'NodeProcess', text: str, timeout: float = 30.0,
+                    action: Callable[[], object] | None = None) -> None:
+    """Wait for text in a child's output (calling action between polls, e.g. a publish)."""
+    try:
+        wait_for(lambda: text in process.output(), timeout, f'{text!r} in the output', action)
+    except TimeoutError as error:
+        raise TimeoutError(f'{error}; output so far:\n{process.output()}') from None
+
+
+class DriverDiagnostics:
+    """One robot's servo_driver status on /diagnostics: values, message and level."""
+
+    def __init__(self, node: Node, namespace: str = '') -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        from flipper_control.namespace import driver_status
+
+        self.values: dict[str, str] = {}
+        self.hardware_id = ''
+        self._status_of = lambda message: driver_status(message, namespace)
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_message, 10)
+
+    def _on_message(self, message) -> None:
+        status = self._status_of(message)   # other robots share /diagnostics
+        if status is not None:
+            self.values = {kv.key: kv.value for kv in status.values}
+            self.values['message'], self.values['level'] = status.message, status.level[0]
+            self.hardware_id = status.hardware_id
+
+    def get(self, key: str, default=None):
+        return self.values.get(key, default)
+
+    def __getitem__(self, key: str):
+        return self.values[key]
+
+    def __contains__(self, key: str) -> bool:
+        return key in self.values
+
+    def clear(self) -> None:
+        """Forget the values, so a wait sees only a status published after this."""
+        self.values = {}
+
+    def __repr__(self) -> str:
+        return repr(self.values)
+
+
+def spin_peer(node: Node, executor=None) -> None:
+    """Spin a peer script's node until SIGINT, then tear down (the Jazzy main() form)."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    executor = executor or SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
 def spin_until(node: Node, condition: Callable[[], bool], timeout: float,
                what: str = 'condition') -> None:
     """Spin node until condition() is true; raise TimeoutError naming what was awaited."""

@@ -17,7 +17,7 @@ from flipper_control.bag.qos import qos_entry
 from flipper_control.bag.reader import BagReader, message_class, ros_messages
 from flipper_control.bag.writer import BagWriter
 
-pytestmark = pytest.mark.unit
+pytestmark = pytest.mark.install   # real message types: the built interfaces
 
 ROOT = Path(__file__).resolve().parents[1]
 MSG_TYPES = sorted(p.stem for p in (ROOT / 'flipper_interfaces_msgs' / 'msg').glob('*.msg'))

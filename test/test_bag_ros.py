@@ -1,7 +1,6 @@
 """recorder and replay as processes: record the mock swim, replay it, survive kill -9."""
 
 import math
-from pathlib import Path
 import signal
 import time
 
@@ -10,23 +9,25 @@ from mcap_ros2.decoder import DecoderFactory
 import pytest
 from rclpy.action import ActionClient
 from rclpy.serialization import deserialize_message, serialize_message
-from ros_helpers import executable, NodeProcess, spin_until, spin_until_future
+from ros_helpers import (
+    DriverDiagnostics,
+    executable,
+    NodeProcess,
+    spin_until,
+    spin_until_future,
+    wait_for_output,
+    wait_for_path,
+)
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from test_bag_rosbag2 import assert_rosbag2_reads
 
 from flipper_control.bag.reader import BagReader, message_class
+from flipper_control.model.kinematics import servo_of_spread
 from flipper_interfaces_msgs.action import Swim
 from flipper_interfaces_msgs.msg import FlipperCommand, GaitParams
 
 pytestmark = [pytest.mark.system, pytest.mark.timeout(150)]
-
-
-def _wait_file(path: Path, timeout: float = 30.0) -> None:
-    deadline = time.monotonic() + timeout
-    while not path.exists():
-        assert time.monotonic() < deadline, f'{path} never appeared'
-        time.sleep(0.05)
 
 
 def _rising_edges(times, values, threshold: float) -> list[float]:
@@ -72,7 +73,7 @@ def test_record_the_mock_swim_and_replay_it_onto_a_fresh_driver(ros_node, tmp_pa
     recorded = [m for m in BagReader(bag).messages({'/flipper/command'})]
     commands = [deserialize_message(m.data, FlipperCommand) for m in recorded]
     times = [m.log_time_ns / 1e9 for m in recorded]
-    spreads = [c.left.spread_angle / 2 for c in commands]
+    spreads = [float(servo_of_spread(c.left.spread_angle)) for c in commands]
     recorded_edges = _rising_edges(times, spreads, 0.3)
     assert len(recorded_edges) == 3
     with (sorted(bag.glob('*.mcap'))[0]).open('rb') as handle:   # Foxglove's decoder agrees
@@ -83,15 +84,16 @@ def test_record_the_mock_swim_and_replay_it_onto_a_fresh_driver(ros_node, tmp_pa
 
     link = tmp_path / 'm2'
     seen: list[tuple[float, float]] = []
+    driver = DriverDiagnostics(ros_node)
     ros_node.create_subscription(JointState, 'mock/joint_states', lambda m: seen.append(
         (time.monotonic(), dict(zip(m.name, m.position)).get('left_spread', math.nan))), 100)
     with NodeProcess([executable('mock_hardware'), '--ros-args', '-p', f'link_path:={link}']):
-        _wait_file(link)
+        wait_for_path(link)
         with NodeProcess([executable('servo_driver'), '--ros-args', '-p', f'port:={link}', '-p',
                           'autostart:=true', '-p', 'command_timeout_s:=1.0',
                           '-p', 'use_sim_time:=true']):   # the bag's /clock: stamps match
-            spin_until(ros_node, lambda: seen, 30.0, 'the fresh mock')
-            time.sleep(3.0)   # the driver configures and activates
+            spin_until(ros_node, lambda: seen and driver.get('active') == 'True', 30.0,
+                       'the fresh mock and the driver active')
             replay = NodeProcess([executable('replay'), '--ros-args', '-p', f'bag:={bag}', '-p',
                                   'topics:=[/flipper/command]'])
             spin_until(ros_node, lambda: replay.process.poll() is not None, 60.0, 'replay end')
@@ -113,17 +115,13 @@ def test_kill_9_loses_at_most_the_last_flush(ros_node, tmp_path):
     recorder = NodeProcess([executable('recorder'), '--ros-args', '-p', f'output:={bag}',
                             '-p', 'topics:=[/chatter]'])
     sent = 0
-    deadline = time.monotonic() + 30
-    while 'recording /chatter' not in recorder.output():
-        assert time.monotonic() < deadline, recorder.output()
-        publisher.publish(String(data='warm-up'))
-        time.sleep(0.05)
+    wait_for_output(recorder, 'recording /chatter',
+                    action=lambda: publisher.publish(String(data='warm-up')))
     start = time.monotonic()
     while time.monotonic() - start < 3.0:      # 100 Hz for 3 s
         publisher.publish(String(data=f'message {sent}'))
         sent += 1
-        time.sleep(0.01)
-    time.sleep(0.2)
+        time.sleep(0.01)   # paces the publisher at 100 Hz
     recorder.process.send_signal(signal.SIGKILL)
     recorder.process.wait(5)
     reader = BagReader(bag)
@@ -140,14 +138,12 @@ def test_recorder_picks_up_new_topics_and_exits_cleanly_on_sigterm(ros_node, tmp
     recorder = NodeProcess([executable('recorder'), '--ros-args', '-p', f'output:={bag}',
                             '-p', 'discovery_period_s:=0.2'])
     late = ros_node.create_publisher(String, 'late_topic', 10)
-    deadline = time.monotonic() + 30
-    while 'recording /late_topic' not in recorder.output():
-        assert time.monotonic() < deadline, recorder.output()
-        late.publish(String(data='hello'))
-        time.sleep(0.1)
-    for _ in range(5):
-        late.publish(String(data='hello'))
-        time.sleep(0.05)
+    wait_for_output(recorder, 'recording /late_topic',
+                    action=lambda: late.publish(String(data='hello')))
+    heard: list = []
+    ros_node.create_subscription(String, 'late_topic', heard.append, 10)
+    spin_until(ros_node, lambda: late.publish(String(data='hello')) or len(heard) >= 5, 10.0,
+               'five more messages on the topic')
     recorder.process.send_signal(signal.SIGTERM)
     assert recorder.process.wait(10) == 0
     assert 'bag closed' in recorder.output()
@@ -316,7 +312,7 @@ def test_a_bag_written_by_rosbags_is_shown_and_replayed_onto_the_mock(ros_node, 
     ros_node.create_subscription(JointState, 'joint_states', lambda m: seen.append(
         (time.monotonic(), dict(zip(m.name, m.position))['left_spread'])), 100)
     with NodeProcess([executable('mock_hardware'), '--ros-args', '-p', f'link_path:={link}']):
-        _wait_file(link)
+        wait_for_path(link)
         with NodeProcess([executable('servo_driver'), '--ros-args', '-p', f'port:={link}', '-p',
                           'autostart:=true', '-p', 'use_sim_time:=true']):
             spin_until(ros_node, lambda: seen, 30.0, 'the driver feedback')

@@ -32,7 +32,7 @@ def test_bringup_exits_cleanly_on_sigint_with_servos_parked(ros_node, tmp_path):
         process.process.send_signal(signal.SIGINT)
         code = process.process.wait(5.0)
         elapsed = time.monotonic() - started
-        swimmer.wait(0.2)
+        swimmer.observe(0.2)   # the mock's last readings after the stop
     finally:
         process.stop()
     assert code == 0, process.output()

@@ -138,7 +138,7 @@ def test_a_signal_to_flipperctl_swim_cancels_the_goal_parks_and_exits_130(robots
     spin_until(one.node, lambda: one.states[-1].phase == 0 and _parked(one), 5.0,
                'robot1 idle and parked after the cancel')
     stroke = one.states[-1].stroke
-    one.wait(1.0)
+    one.observe(1.0)
     assert one.states[-1].stroke == stroke and one.states[-1].phase == 0
 
 

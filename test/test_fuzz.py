@@ -11,13 +11,14 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'bench'))
 import fuzz  # noqa: E402
 
-PLAIN = ['yaml_calibration', 'yaml_gaits', 'yaml_geometry', 'reply_parser', 'bag_bytes',
-         'gait_core']
-ROS = [name for name in fuzz.ALL_SURFACES if name not in PLAIN]
+UNIT_SURFACES = ['yaml_calibration', 'yaml_gaits', 'yaml_geometry', 'reply_parser', 'gait_core']
+INSTALL_SURFACES = ['bag_bytes']   # real message types: the built interfaces
+ROS = [name for name in fuzz.ALL_SURFACES if name not in UNIT_SURFACES + INSTALL_SURFACES]
 
 
-@pytest.mark.unit
-@pytest.mark.parametrize('surface', PLAIN)
+@pytest.mark.parametrize('surface', [
+    *(pytest.param(name, marks=pytest.mark.unit) for name in UNIT_SURFACES),
+    *(pytest.param(name, marks=pytest.mark.install) for name in INSTALL_SURFACES)])
 def test_a_plain_surface_survives_hostile_input(surface):
     [outcome] = fuzz.run([surface], cases=300, ros_cases=0)
     assert outcome.cases >= 100 and not outcome.failures, outcome.failures

@@ -5,19 +5,14 @@ from pathlib import Path
 
 import pytest
 
+from flipper_control.gait.errors import GaitError
 from flipper_control.gait.machine import (
     GaitMachine,
     MAX_STOP_DELAY_S,
-    PHASE_GLIDE,
-    PHASE_HOLD,
-    PHASE_IDLE,
-    PHASE_PUSH,
-    PHASE_RECOVER,
 )
 from flipper_control.gait.params import (
     apply_limits,
     Gait,
-    GaitError,
     GaitLimits,
     load_presets,
     MODE_HOLD,
@@ -28,6 +23,7 @@ from flipper_control.gait.params import (
 )
 from flipper_control.gait.steering import adapt_to_current, FLOW_SPREAD, TwistMap
 from flipper_control.model.geometry import load_geometry
+from flipper_control.phases import Phase, SWIMMING
 
 pytestmark = pytest.mark.unit
 
@@ -51,8 +47,8 @@ def test_three_strokes_follow_push_glide_recover_with_the_planned_durations():
     machine.set_gait(SWIM, 0.0, strokes=3)
     samples = run(machine, 3.0)
     changes = [(t, o.phase, o.stroke) for t, o in samples if o.phase_changed]
-    assert [p for _, p, _ in changes] == [PHASE_PUSH, PHASE_GLIDE, PHASE_RECOVER] * 3 + [
-        PHASE_IDLE]
+    assert [p for _, p, _ in changes] == [Phase.PUSH, Phase.GLIDE, Phase.RECOVER] * 3 + [
+        Phase.IDLE]
     push, glide, recover = 0.8 / 4.0, 0.3, 0.8 / 2.0
     expected = [0.0, push, push + glide]
     period = push + glide + recover
@@ -69,10 +65,10 @@ def test_spread_opens_in_push_and_closes_in_glide_and_recover():
     machine = GaitMachine()
     machine.set_gait(SWIM, 0.0)
     for _, output in run(machine, 2.0):
-        if output.phase == PHASE_PUSH:
+        if output.phase == Phase.PUSH:
             assert (output.left.spread, output.right.spread) == (1.5, 2.5)
             assert output.left.swing_velocity == 4.0
-        elif output.phase in (PHASE_GLIDE, PHASE_RECOVER):
+        elif output.phase in (Phase.GLIDE, Phase.RECOVER):
             assert output.left.spread == output.right.spread == 0.1
         assert -0.4 - 1e-9 <= output.left.swing <= 0.4 + 1e-9
 
@@ -82,18 +78,18 @@ def test_stop_in_push_finishes_the_push_then_parks():
     machine.set_gait(SWIM, 0.0)
     machine.step(0.05)
     machine.request_stop(0.05)
-    assert machine.step(0.1).phase == PHASE_PUSH
+    assert machine.step(0.1).phase == Phase.PUSH
     parked = machine.step(0.25)
-    assert parked.phase == PHASE_IDLE
+    assert parked.phase == Phase.IDLE
     assert (parked.left.spread, parked.left.swing) == (0.0, 0.0)
 
 
 def test_stop_in_recover_parks_at_once():
     machine = GaitMachine()
     machine.set_gait(SWIM, 0.0)
-    assert machine.step(0.6).phase == PHASE_RECOVER
+    assert machine.step(0.6).phase == Phase.RECOVER
     machine.set_gait(SWIM.with_values(mode=MODE_STOP), 0.6)
-    assert machine.step(0.61).phase == PHASE_IDLE
+    assert machine.step(0.61).phase == Phase.IDLE
 
 
 def test_new_gait_while_swimming_takes_effect_at_the_next_stroke():
@@ -109,9 +105,9 @@ def test_hold_holds_and_stop_parks():
     machine = GaitMachine()
     machine.set_gait(SWIM.with_values(mode=MODE_HOLD, swing_amplitude=0.3), 0.0)
     output = machine.step(5.0)
-    assert output.phase == PHASE_HOLD and output.right.spread == 2.5 and output.left.swing == 0.3
+    assert output.phase == Phase.HOLD and output.right.spread == 2.5 and output.left.swing == 0.3
     machine.request_stop(5.0)
-    assert machine.step(5.1).phase == PHASE_IDLE
+    assert machine.step(5.1).phase == Phase.IDLE
 
 
 def test_presets_load_with_units():
@@ -187,7 +183,7 @@ def test_hold_ignores_unused_rates_even_zero():
     hold = SWIM.with_values(mode=MODE_HOLD, push_velocity=0.0, swing_amplitude=0.2)
     machine.set_gait(apply_limits(hold, LIMITS)[0], 0.0)
     output = machine.step(1.0)
-    assert output.phase == PHASE_HOLD and output.phase_duration == 0.0
+    assert output.phase == Phase.HOLD and output.phase_duration == 0.0
 
 
 def test_stop_during_a_long_push_parks_within_the_bounded_delay():
@@ -195,15 +191,15 @@ def test_stop_during_a_long_push_parks_within_the_bounded_delay():
     machine.set_gait(SWIM.with_values(push_velocity=0.04), 0.0)   # a 20 s push
     machine.step(1.0)
     machine.request_stop(1.0)
-    assert machine.step(1.0 + MAX_STOP_DELAY_S - 0.01).phase == PHASE_PUSH
-    assert machine.step(1.0 + MAX_STOP_DELAY_S).phase == PHASE_IDLE
+    assert machine.step(1.0 + MAX_STOP_DELAY_S - 0.01).phase == Phase.PUSH
+    assert machine.step(1.0 + MAX_STOP_DELAY_S).phase == Phase.IDLE
 
 
 def test_a_clock_jump_of_days_resynchronises_instead_of_replaying_every_stroke():
     machine = GaitMachine()
     machine.set_gait(SWIM, 0.0)
     output = machine.step(86400.0 * 30)
-    assert output.phase in (PHASE_PUSH, PHASE_GLIDE, PHASE_RECOVER)
+    assert output.phase in SWIMMING
     assert machine.step(86400.0 * 30 + 1.0).stroke > output.stroke
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
-pytestmark = pytest.mark.unit
+pytestmark = pytest.mark.install   # the generated message classes
 
 SOURCE = Path(__file__).resolve().parents[1] / 'flipper_interfaces_msgs'
 PARTS = {'msg': [''], 'srv': ['Request', 'Response'], 'action': ['Goal', 'Result', 'Feedback']}
@@ -50,12 +50,17 @@ def test_type_serializes_and_deserializes(message_type):
 
 
 def test_constants_exist_with_contract_values():
+    from flipper_control.gait import params
+    from flipper_control.phases import Phase
     from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate, GaitParams
 
-    phases = [FlipperCommand.PHASE_IDLE, FlipperCommand.PHASE_PUSH, FlipperCommand.PHASE_GLIDE,
-              FlipperCommand.PHASE_RECOVER, FlipperCommand.PHASE_HOLD]
-    assert phases == [0, 1, 2, 3, 4]
-    assert [GaitParams.MODE_STOP, GaitParams.MODE_SWIM, GaitParams.MODE_HOLD] == [0, 1, 2]
+    # The plain-Python cores' copies of the contract (phases.py, gait/params.py) match it.
+    assert {name: getattr(FlipperCommand, f'PHASE_{name}') for name in Phase.__members__} == {
+        name: int(phase) for name, phase in Phase.__members__.items()}
+    assert {n for n in vars(FlipperCommand) if n.startswith('PHASE_')} == {
+        f'PHASE_{name}' for name in Phase.__members__}
+    assert [GaitParams.MODE_STOP, GaitParams.MODE_SWIM, GaitParams.MODE_HOLD] == [
+        params.MODE_STOP, params.MODE_SWIM, params.MODE_HOLD]
     assert [FlipperEstimate.SOURCE_COMMANDED, FlipperEstimate.SOURCE_MEASURED] == [0, 1]
 
 

@@ -5,10 +5,19 @@ from pathlib import Path
 import signal
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
 import pytest
-from ros_helpers import executable, NodeProcess, spin_until, spin_until_future, wait_for_service
+from ros_helpers import (
+    DriverDiagnostics,
+    executable,
+    NodeProcess,
+    spin_until,
+    spin_until_future,
+    wait_for_output,
+    wait_for_path,
+    wait_for_service,
+)
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -26,9 +35,8 @@ class Rig:
         self.mock: dict[str, float] = {}
         self.mock_history: list[dict[str, float]] = []
         self.measured: list[tuple[float, dict[str, float]]] = []
-        self.diagnostics: dict[str, str] = {}
+        self.diagnostics = DriverDiagnostics(node)
         node.create_subscription(JointState, 'mock/joint_states', self._on_mock, 10)
-        node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diag, 10)
         node.create_subscription(JointState, 'joint_states', self._on_measured, 10)
         self.publisher = node.create_publisher(FlipperCommand, 'flipper/command', 10)
 
@@ -38,11 +46,6 @@ class Rig:
 
     def _on_measured(self, message: JointState) -> None:
         self.measured.append((time.monotonic(), dict(zip(message.name, message.position))))
-
-    def _on_diag(self, message: DiagnosticArray) -> None:
-        self.diagnostics = {kv.key: kv.value for kv in message.status[0].values}
-        self.diagnostics['message'] = message.status[0].message
-        self.diagnostics['level'] = message.status[0].level[0]
 
     def command(self, left: float, right: float, swing: float = 0.0) -> FlipperCommand:
         message = FlipperCommand()
@@ -61,6 +64,12 @@ class Rig:
             end = time.monotonic() + 0.05
             spin_until(self.node, lambda end=end: time.monotonic() > end, 1.0)
 
+    def fresh_mock(self, count: int, action=lambda: None) -> None:
+        """Wait for count more mock/joint_states messages (at 50 Hz), doing action meanwhile."""
+        seen = len(self.mock_history)
+        spin_until(self.node, lambda: action() or len(self.mock_history) >= seen + count, 3.0,
+                   f'{count} fresh mock readings')
+
     def near(self, **expected: float) -> bool:
         return all(name in self.mock and abs(self.mock[name] - value) < 0.02
                    for name, value in expected.items())
@@ -77,10 +86,7 @@ def rig(ros_node, tmp_path, request):
     link = tmp_path / 'maestro'
     mock = NodeProcess([executable('mock_hardware'), '--ros-args', '-p', f'link_path:={link}',
                         *_params(mock_params, tmp_path)])
-    deadline = time.monotonic() + 20
-    while not link.exists():
-        assert time.monotonic() < deadline, f'mock never made its pty: {mock.output()}'
-        time.sleep(0.05)
+    wait_for_path(link, 20.0)
     params = Path(__file__).resolve().parents[1] / 'config' / 'flipper_params.yaml'
     driver = NodeProcess([executable('servo_driver'), '--ros-args', '--params-file', str(params),
                           '-p', f'port:={link}', '-p', 'autostart:=true',
@@ -115,11 +121,10 @@ def test_clamping_and_nan_rejection(rig):
              'swing 5 rad was not clamped to 0.8')
     for _ in range(5):  # well inside the 0.25 s watchdog: the last good target must stay
         rig.command(float('nan'), 1.0, 0.0)
-    end = time.monotonic() + 0.15
-    spin_until(rig.node, lambda: time.monotonic() > end, 1.0)
-    assert rig.near(left_spread=0.5, left_swing=0.8), 'a NaN command moved the servos'
     spin_until(rig.node, lambda: int(rig.diagnostics.get('rejected_commands', '0')) >= 5, 3.0,
                'five counted rejections')
+    rig.fresh_mock(3)
+    assert rig.near(left_spread=0.5, left_swing=0.8), 'a NaN command moved the servos'
     assert int(rig.diagnostics['clamps']) > 0
     assert rig.driver_process.process.poll() is None
 
@@ -213,18 +218,11 @@ def test_garbage_and_slow_answers_do_not_crash_the_driver(rig):
     assert rig.mock_process.process.poll() is None
 
 
-def _wait_for_output(process: NodeProcess, text: str, timeout: float = 20.0) -> None:
-    deadline = time.monotonic() + timeout
-    while text not in process.output():
-        assert time.monotonic() < deadline, process.output()
-        time.sleep(0.1)
-
-
 def test_configure_fails_cleanly_on_a_missing_port(tmp_path):
     missing = tmp_path / 'no_such_port'
     with NodeProcess([executable('servo_driver'), '--ros-args', '-p', f'port:={missing}',
                       '-p', 'autostart:=true']) as driver:
-        _wait_for_output(driver, 'configure failed')
+        wait_for_output(driver, 'configure failed')
         assert f'cannot open serial port {missing}' in driver.output()
         assert driver.process.poll() is None, 'driver must stay up, unconfigured'
 
@@ -234,7 +232,7 @@ def test_configure_fails_cleanly_on_a_bad_calibration(tmp_path):
     bad.write_text('joints: {}\n')
     with NodeProcess([executable('servo_driver'), '--ros-args', '-p', f'calibration_file:={bad}',
                       '-p', 'autostart:=true']) as driver:
-        _wait_for_output(driver, 'configure failed')
+        wait_for_output(driver, 'configure failed')
         assert f"{bad}: joints: 'left_spread' is a required property" in driver.output()
 
 
@@ -269,9 +267,7 @@ def test_lifecycle_deactivate_parks_then_stops_pulses_and_cleanup_unconfigures(r
                'pulses off after deactivate')
     state = spin_until_future(rig.node, get.call_async(GetState.Request()), 5.0)
     assert state.current_state.id == State.PRIMARY_STATE_UNCONFIGURED
-    rig.command(1.0, 1.0)
-    end = time.monotonic() + 0.3
-    spin_until(rig.node, lambda: time.monotonic() > end, 1.0)
+    rig.fresh_mock(15, lambda: rig.command(1.0, 1.0) and None)   # 0.3 s of commands
     assert math.isnan(rig.mock['left_spread']), 'an unconfigured driver moved the servos'
 
 
@@ -279,13 +275,9 @@ def test_estop_lock_silence_engages_the_latch(rig):
     from std_msgs.msg import Bool
 
     lock = rig.node.create_publisher(Bool, 'estop_lock', 10)
-    deadline = time.monotonic() + 1.0
-    while time.monotonic() < deadline:   # a live lock publisher: motion allowed
-        lock.publish(Bool(data=False))
-        rig.command(1.0, 1.0)
-        end = time.monotonic() + 0.05
-        spin_until(rig.node, lambda end=end: time.monotonic() > end, 1.0)
-    assert rig.near(left_spread=0.5)
+    # A live lock publisher: motion allowed.
+    spin_until(rig.node, lambda: lock.publish(Bool(data=False)) or (
+        rig.command(1.0, 1.0) and rig.near(left_spread=0.5)), 5.0, 'motion with the lock live')
     rig.hold(1.0, 1.0, 0.0, lambda: math.isnan(rig.mock.get('left_spread', 0.0)), 5.0,
              'silence on estop_lock did not engage the e-stop')
     spin_until(rig.node, lambda: rig.diagnostics.get('estop') == 'True', 3.0, 'estop in diag')
@@ -369,7 +361,7 @@ def test_activate_with_a_silent_device_goes_through_on_error_to_unconfigured(rig
     assert not spin_until_future(rig.node, change.call_async(activate), 10.0).success
     state = spin_until_future(rig.node, get.call_async(GetState.Request()), 5.0)
     assert state.current_state.id == State.PRIMARY_STATE_UNCONFIGURED
-    _wait_for_output(rig.driver_process, 'error processing')
+    wait_for_output(rig.driver_process, 'error processing')
     assert 'did not answer' in rig.driver_process.output()
     assert rig.driver_process.process.poll() is None
 

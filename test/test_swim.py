@@ -5,21 +5,26 @@ import shutil
 import time
 
 from action_msgs.msg import GoalStatus
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, Vector3Stamped
 import pytest
 from rclpy.action import ActionClient
-from ros_helpers import NodeProcess, spin_until, spin_until_future, wait_for_service
+from ros_helpers import (
+    DriverDiagnostics,
+    NodeProcess,
+    spin_until,
+    spin_until_future,
+    wait_for_service,
+)
 from sensor_msgs.msg import JointState
 
-from flipper_control.namespace import driver_status
+from flipper_control.phases import SWIMMING
 from flipper_interfaces_msgs.action import Swim
 from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate, GaitParams, GaitState
 from flipper_interfaces_msgs.srv import SetGait
 
 pytestmark = [pytest.mark.system, pytest.mark.timeout(120)]
 
-PUSH, GLIDE, RECOVER = 1, 2, 3
+PUSH, GLIDE, RECOVER = SWIMMING
 SERVO_PUSH_S = 0.8 / 5.5          # forward presets' swing clipped to the 5.5 rad/s servo
 
 
@@ -41,8 +46,7 @@ class Swimmer:
         self.mock: list[tuple[float, dict]] = []       # true shaft angles (the mock's)
         self.reported: list[tuple[float, dict]] = []   # the driver's Get Position feedback
         self.sources: set[int] = set()
-        self.diagnostics: dict = {}
-        self.hardware_id = ''
+        self.diagnostics = DriverDiagnostics(node, namespace)
         name = self.name
         node.create_subscription(GaitState, name('flipper/gait_state'), self.states.append, 100)
         node.create_subscription(JointState, name('mock/joint_states'), lambda m: self.mock.append(
@@ -51,19 +55,12 @@ class Swimmer:
             (time.monotonic(), dict(zip(m.name, m.position)))), 100)
         node.create_subscription(FlipperEstimate, name('flipper/estimate'),
                                  lambda m: self.sources.add(m.source), 100)
-        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
         self.swim = ActionClient(node, Swim, name('flipper/swim'))
         self.set_gait = node.create_client(SetGait, name('flipper/set_gait'))
 
     def name(self, relative: str) -> str:
         """Return the robot's name for a relative topic or service (the test node is at /)."""
         return f'{self.namespace}/{relative}' if self.namespace else relative
-
-    def _on_diag(self, message: DiagnosticArray) -> None:
-        status = driver_status(message, self.namespace)   # other robots share /diagnostics
-        if status is not None:
-            self.diagnostics = {kv.key: kv.value for kv in status.values}
-            self.hardware_id = status.hardware_id
 
     def ready(self) -> 'Swimmer':
         spin_until(self.node, lambda: self.diagnostics.get('active') == 'True', 60.0,
@@ -88,7 +85,8 @@ class Swimmer:
         assert handle.accepted
         return handle
 
-    def wait(self, seconds: float) -> None:
+    def observe(self, seconds: float) -> None:
+        """Keep taking messages for a fixed window: for checks that nothing changes in it."""
         end = time.monotonic() + seconds
         spin_until(self.node, lambda: time.monotonic() > end, seconds + 1.0)
 
@@ -148,12 +146,10 @@ def test_cmd_vel_turns_and_zero_twist_stops(swimmer):
     publisher = swimmer.node.create_publisher(Twist, 'cmd_vel', 10)
     twist = Twist()
     twist.linear.x, twist.angular.z = 0.02, 0.02
-    deadline = time.monotonic() + 20
-    while not (swimmer.states and swimmer.states[-1].mode == GaitParams.MODE_SWIM
-               and swimmer.states[-1].params.right_spread > swimmer.states[-1].params.left_spread):
-        assert time.monotonic() < deadline, 'cmd_vel did not start a left turn'
-        publisher.publish(twist)
-        swimmer.wait(0.2)
+    spin_until(swimmer.node, lambda: publisher.publish(twist) or (
+        swimmer.states and swimmer.states[-1].mode == GaitParams.MODE_SWIM
+        and swimmer.states[-1].params.right_spread > swimmer.states[-1].params.left_spread),
+        20.0, 'cmd_vel to start a left turn')
     publisher.publish(Twist())
     spin_until(swimmer.node, lambda: swimmer.states[-1].phase == 0, 10.0, 'stop on zero twist')
 
@@ -163,11 +159,8 @@ def test_water_current_raises_push_velocity_and_widens_spread(swimmer):
     water = swimmer.node.create_publisher(Vector3Stamped, 'water_current', 10)
     current = Vector3Stamped()
     current.vector.x = -0.3            # 0.3 m/s toward -x, faster than UM = 0.11 m/s
-    deadline = time.monotonic() + 10
-    while swimmer.states[-1].params.left_spread < math.radians(144):
-        assert time.monotonic() < deadline, 'water_current did not widen the spread'
-        water.publish(current)
-        swimmer.wait(0.2)
+    spin_until(swimmer.node, lambda: water.publish(current) or swimmer.states[
+        -1].params.left_spread >= math.radians(144), 10.0, 'water_current to widen the spread')
     assert swimmer.states[-1].params.push_velocity == pytest.approx(5.5)
     water.publish(Vector3Stamped())
     spin_until(swimmer.node, lambda: swimmer.states[-1].params.left_spread == pytest.approx(
@@ -189,8 +182,9 @@ def test_cancel_finishes_at_a_safe_point_and_parks(swimmer):
 
 
 def test_a_new_goal_preempts_cleanly(swimmer):
-    first = swimmer.send('forward_35', 0)
-    swimmer.wait(0.5)
+    running = []
+    first = swimmer.send('forward_35', 0, running)
+    spin_until(swimmer.node, lambda: running, 10.0, 'the first goal running')
     second = swimmer.send('forward_85', 1)
     old = spin_until_future(swimmer.node, first.get_result_async(), 10.0, 'first result')
     new = spin_until_future(swimmer.node, second.get_result_async(), 20.0, 'second result')
@@ -208,12 +202,11 @@ def test_a_nominal_run_has_no_watchdog_trip(swimmer):
                    'diagnostics')
         return int(swimmer.diagnostics['watchdog_trips'])
 
-    swimmer.wait(2.0)   # this test's own participant has been discovered by now
-    before = trips()
+    before = trips()   # ready() has had answers from the driver and the gait: all matched
     for preset, strokes in (('forward_85', 2), ('turn_left_85', 1)):
         handle = swimmer.send(preset, strokes)
         spin_until_future(swimmer.node, handle.get_result_async(), 20.0, f'{preset} result')
-        swimmer.wait(1.0)   # idle: commands keep coming
+        swimmer.observe(1.0)   # idle: commands keep coming
     assert trips() == before, swimmer.diagnostics
     assert swimmer.diagnostics['estops'] == '0'
 
@@ -235,7 +228,7 @@ def test_bad_set_gait_is_rejected_and_changes_nothing(swimmer, params, reason):
     before = swimmer.states[-1].params
     response = swimmer.call(params)
     assert not response.success and reason in response.message
-    swimmer.wait(0.3)
+    swimmer.observe(0.3)
     assert swimmer.states[-1].params == before and swimmer.states[-1].phase == 0
 
 

@@ -10,9 +10,7 @@ push with more than MAX_STOP_DELAY_S left is cut short, so a stop always ends wi
 from dataclasses import dataclass
 
 from flipper_control.gait.params import Gait, MODE_HOLD, MODE_STOP
-
-PHASE_IDLE, PHASE_PUSH, PHASE_GLIDE, PHASE_RECOVER, PHASE_HOLD = range(5)
-PHASE_NAMES = ('IDLE', 'PUSH', 'GLIDE', 'RECOVER', 'HOLD')
+from flipper_control.phases import Phase, SWIMMING
 
 
 @dataclass(frozen=True)
@@ -44,7 +42,7 @@ class GaitMachine:
 
     def __init__(self) -> None:
         self.gait = Gait()
-        self.phase = PHASE_IDLE
+        self.phase = Phase.IDLE
         self.stroke = 0
         self.strokes_done = 0
         self.strokes_target = 0          # 0 = until stopped
@@ -55,7 +53,7 @@ class GaitMachine:
 
     @property
     def swimming(self) -> bool:
-        return self.phase in (PHASE_PUSH, PHASE_GLIDE, PHASE_RECOVER)
+        return self.phase in SWIMMING
 
     def set_gait(self, gait: Gait, now: float, strokes: int = 0) -> None:
         """Apply a validated gait: SWIM starts (or changes at the next stroke), STOP parks."""
@@ -67,17 +65,17 @@ class GaitMachine:
         self.strokes_target = strokes
         if gait.mode == MODE_HOLD:
             self.gait = gait
-            self._enter(PHASE_HOLD, now)
+            self._enter(Phase.HOLD, now)
         elif self.swimming:
             self._pending = gait     # never change a stroke half way
             self.strokes_done = 0
         else:
             self.gait, self.stroke, self.strokes_done = gait, 1, 0
-            self._enter(PHASE_PUSH, now)
+            self._enter(Phase.PUSH, now)
 
     def request_stop(self, now: float) -> None:
         """Park at the end of the current push (at most MAX_STOP_DELAY_S away) or at once."""
-        if self.phase == PHASE_HOLD:
+        if self.phase == Phase.HOLD:
             self._park()
         elif self.swimming and self._stop_deadline is None:
             self._stop_deadline = now + MAX_STOP_DELAY_S
@@ -86,12 +84,12 @@ class GaitMachine:
         self.phase, self._phase_start, self._changed = phase, now, True
 
     def _park(self) -> None:
-        self.phase, self._changed, self._stop_deadline = PHASE_IDLE, True, None
+        self.phase, self._changed, self._stop_deadline = Phase.IDLE, True, None
 
     def _duration(self) -> float:
         if not self.swimming:    # a HOLD gait's rates are unused and may be 0
             return 0.0
-        return self.gait.durations[self.phase - PHASE_PUSH]
+        return self.gait.durations[self.phase - Phase.PUSH]
 
     def _advance(self, now: float) -> None:
         """Leave phases whose time is up (several, if the clock jumped)."""
@@ -99,18 +97,18 @@ class GaitMachine:
             if not self.swimming or now - self._phase_start < self._duration():
                 break
             end = self._phase_start + self._duration()
-            if self.phase == PHASE_PUSH:
+            if self.phase == Phase.PUSH:
                 if self._stop_deadline is not None:
                     self._park()
                     return
-                self._enter(PHASE_GLIDE, end)
-            elif self.phase == PHASE_GLIDE:
-                self._enter(PHASE_RECOVER, end)
+                self._enter(Phase.GLIDE, end)
+            elif self.phase == Phase.GLIDE:
+                self._enter(Phase.RECOVER, end)
             else:
                 self._finish_stroke(end)
         else:
             self._phase_start = now
-        if self._stop_deadline is not None and (self.phase in (PHASE_GLIDE, PHASE_RECOVER)
+        if self._stop_deadline is not None and (self.phase in (Phase.GLIDE, Phase.RECOVER)
                                                 or now >= self._stop_deadline):
             self._park()
 
@@ -122,7 +120,7 @@ class GaitMachine:
         if self._pending is not None:
             self.gait, self._pending = self._pending, None
         self.stroke += 1
-        self._enter(PHASE_PUSH, end)
+        self._enter(Phase.PUSH, end)
 
     def step(self, now: float) -> GaitOutput:
         """Return the command for time now (s, the node clock)."""
@@ -135,18 +133,18 @@ class GaitMachine:
 
     def _sides(self, elapsed: float) -> tuple[SideCommand, SideCommand]:
         gait, half = self.gait, self.gait.swing_amplitude / 2
-        if self.phase == PHASE_PUSH:
+        if self.phase == Phase.PUSH:
             swing = min(-half + gait.push_velocity * elapsed, half)
             return (SideCommand(gait.left_spread, swing, gait.push_velocity),
                     SideCommand(gait.right_spread, swing, gait.push_velocity))
-        if self.phase == PHASE_GLIDE:
+        if self.phase == Phase.GLIDE:
             side = SideCommand(gait.closed_spread, half, 0.0)
             return side, side
-        if self.phase == PHASE_RECOVER:
+        if self.phase == Phase.RECOVER:
             swing = max(half - gait.recover_velocity * elapsed, -half)
             side = SideCommand(gait.closed_spread, swing, -gait.recover_velocity)
             return side, side
-        if self.phase == PHASE_HOLD:
+        if self.phase == Phase.HOLD:
             return (SideCommand(gait.left_spread, gait.swing_amplitude, 0.0),
                     SideCommand(gait.right_spread, gait.swing_amplitude, 0.0))
         return PARKED, PARKED

@@ -4,47 +4,27 @@ from dataclasses import asdict, dataclass, replace
 import math
 from pathlib import Path
 
+from flipper_control.gait.errors import GaitError
+from flipper_control.model.stroke import SPREAD_FIELDS, STROKE_FIELDS, StrokeParams
 from flipper_control.yaml_file import read_yaml
 
 MODE_STOP, MODE_SWIM, MODE_HOLD = 0, 1, 2   # GaitParams.MODE_*
-FIELDS = ('left_spread', 'right_spread', 'closed_spread', 'swing_amplitude', 'push_velocity',
-          'recover_velocity', 'glide_duration')
-ANGLE_FIELDS = ('left_spread', 'right_spread', 'closed_spread', 'swing_amplitude')
-# Phase bounds: shorter than a control tick cannot be commanded (and a tiny one would never
-# advance the clock); longer would leave the flipper spread open for minutes.
-MIN_SWING_PHASE_S = 0.01
-MAX_PHASE_S = 30.0
-
-
-class GaitError(ValueError):
-    """Gait parameters or a preset file that cannot be used; the text says why."""
+FIELDS = STROKE_FIELDS
+ANGLE_FIELDS = (*SPREAD_FIELDS, 'swing_amplitude')
 
 
 @dataclass(frozen=True)
-class Gait:
-    """The plain twin of GaitParams.msg; spreads are total spreads (rad)."""
+class Gait(StrokeParams):
+    """The plain twin of GaitParams.msg: a stroke (model/stroke.py), its mode and preset."""
 
     mode: int = MODE_STOP
     preset: str = ''
-    left_spread: float = 0.0
-    right_spread: float = 0.0
-    closed_spread: float = 0.0
-    swing_amplitude: float = 0.8
-    push_velocity: float = 5.0
-    recover_velocity: float = 2.0
-    glide_duration: float = 0.3
 
     def with_values(self, **values) -> 'Gait':
         return replace(self, **values)
 
     def as_dict(self) -> dict:
         return asdict(self)
-
-    @property
-    def durations(self) -> tuple[float, float, float]:
-        """(push, glide, recover) in s."""
-        return (self.swing_amplitude / self.push_velocity, self.glide_duration,
-                self.swing_amplitude / self.recover_velocity)
 
 
 @dataclass(frozen=True)
@@ -95,38 +75,17 @@ def load_presets(path: str | Path) -> dict[str, Gait]:
 
 
 def check_ranges(gait: Gait, where: str = 'gait') -> None:
-    """Raise GaitError for NaN, inf, a spread outside [0, pi] or a non-positive rate."""
-    for name in FIELDS:
-        value = getattr(gait, name)
-        if not math.isfinite(value):
-            raise GaitError(f'{where}: {name} must be finite, got {value}')
-    for name in ('left_spread', 'right_spread', 'closed_spread'):
-        if not 0.0 <= getattr(gait, name) <= math.pi:
-            raise GaitError(f'{where}: {name}={getattr(gait, name):.4g} rad is outside [0, pi]')
-    if gait.mode not in (MODE_STOP, MODE_SWIM, MODE_HOLD):
-        raise GaitError(f'{where}: mode {gait.mode} is not STOP (0), SWIM (1) or HOLD (2)')
-    if gait.mode == MODE_HOLD:   # swing_amplitude is the held swing angle; no rates used
+    """Raise GaitError for a value, mode or swing the gait cannot run (the stroke's checks)."""
+    problem = gait.value_problem()
+    if problem is None and gait.mode not in (MODE_STOP, MODE_SWIM, MODE_HOLD):
+        problem = f'mode {gait.mode} is not STOP (0), SWIM (1) or HOLD (2)'
+    if problem is None and gait.mode == MODE_HOLD:   # swing_amplitude = the held swing angle
         if abs(gait.swing_amplitude) > math.pi:
-            raise GaitError(f'{where}: the held swing angle must be within [-pi, pi] rad')
-        return
-    for name in ('push_velocity', 'recover_velocity'):
-        if getattr(gait, name) <= 0.0:
-            raise GaitError(f'{where}: {name} must be > 0 rad/s')
-    if not 0.0 < gait.swing_amplitude <= 2 * math.pi:
-        raise GaitError(f'{where}: swing_amplitude must be in (0, 2 pi] rad')
-    if not 0.0 <= gait.glide_duration <= MAX_PHASE_S:
-        raise GaitError(f'{where}: glide_duration must be within [0, {MAX_PHASE_S:g}] s')
-    _check_swing_phases(gait, where)
-
-
-def _check_swing_phases(gait: Gait, where: str) -> None:
-    push, _, recover = gait.durations
-    for phase, seconds, rate in (('push', push, 'push_velocity'),
-                                 ('recover', recover, 'recover_velocity')):
-        if not MIN_SWING_PHASE_S <= seconds <= MAX_PHASE_S:
-            raise GaitError(
-                f'{where}: the {phase} phase would last {seconds:.3g} s (swing_amplitude / '
-                f'{rate}); it must be within [{MIN_SWING_PHASE_S:g}, {MAX_PHASE_S:g}] s')
+            problem = 'the held swing angle must be within [-pi, pi] rad'
+    elif problem is None:
+        problem = gait.swing_problem()
+    if problem:
+        raise GaitError(f'{where}: {problem}')
 
 
 def apply_limits(gait: Gait, limits: GaitLimits) -> tuple[Gait, list[str]]:
@@ -145,7 +104,7 @@ def apply_limits(gait: Gait, limits: GaitLimits) -> tuple[Gait, list[str]]:
         notes.append(f'swing_amplitude {gait.swing_amplitude:.3g} rad clipped to the calibrated '
                      f'swing travel {limits.max_swing_amplitude:.3g} rad')
     limited = gait.with_values(**values)
-    _check_swing_phases(limited, 'gait after the servo limits')
+    check_ranges(limited, 'gait after the servo limits')
     return limited, notes
 
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from flipper_control.gait.params import Gait, GaitLimits, MODE_STOP, MODE_SWIM
 from flipper_control.model.geometry import Geometry
-from flipper_control.model.stroke import predict_swim, StrokeParams
+from flipper_control.model.stroke import predict_swim
 
 FLOW_MARGIN = 1.2                 # UM target = 1.2 Va
 FLOW_SPREAD = math.radians(145)   # the paper's widened spread in flowing water
@@ -27,9 +27,8 @@ TABLE_POINTS = 9
 TWIST_DEADBAND = 1e-3
 
 
-def _stroke(gait: Gait, left: float, right: float, push: float) -> StrokeParams:
-    return StrokeParams(left, right, gait.closed_spread, gait.swing_amplitude, push,
-                        gait.recover_velocity, gait.glide_duration)
+def _stroke(gait: Gait, left: float, right: float, push: float) -> Gait:
+    return gait.with_values(left_spread=left, right_spread=right, push_velocity=push)
 
 
 @dataclass

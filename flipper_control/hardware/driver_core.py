@@ -27,6 +27,7 @@ from flipper_control.hardware.protocol import (
     REPLY_LENGTH,
     set_multiple_targets,
 )
+from flipper_control.model.kinematics import servo_of_spread
 
 PULSES_OFF = (0,) * len(JOINTS)
 # A reported pulse may overshoot the calibrated window by this much (quarter-us) before it
@@ -382,6 +383,6 @@ class DriverCore:
 
 def joint_angles(left_spread: float, left_swing: float, right_spread: float,
                  right_swing: float) -> dict[str, float]:
-    """Total spreads (rad, 0..pi) -> servo angles (the model's inverse: servo = spread/2)."""
-    return {'left_spread': left_spread / 2.0, 'left_swing': left_swing,
-            'right_spread': right_spread / 2.0, 'right_swing': right_swing}
+    """Total spreads (rad, 0..pi) -> servo angles (model/kinematics.py's inverse)."""
+    return {'left_spread': float(servo_of_spread(left_spread)), 'left_swing': left_swing,
+            'right_spread': float(servo_of_spread(right_spread)), 'right_swing': right_swing}

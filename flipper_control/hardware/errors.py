@@ -1,4 +1,4 @@
-"""One exception hierarchy for the hardware core."""
+"""The hardware core's errors: device and link errors under MaestroError; calibration apart."""
 
 
 class MaestroError(Exception):
@@ -17,5 +17,5 @@ class SerialLinkError(MaestroError):
     """The serial port cannot be opened, or failed while in use."""
 
 
-class CalibrationError(MaestroError, ValueError):
-    """A calibration file is missing, malformed, or inconsistent."""
+class CalibrationError(ValueError):
+    """A calibration file is missing, malformed, or inconsistent (a file, not a device, error)."""

@@ -7,6 +7,7 @@ import numpy as np
 from flipper_control.model.evaluate import evaluate, OperatingPoint
 from flipper_control.model.geometry import Geometry
 from flipper_control.model.hydro import MAX_SWING_RATE_RAD_S
+from flipper_control.model.kinematics import checked_servo
 
 
 @dataclass
@@ -32,7 +33,7 @@ def estimate_pair(geometry: Geometry, servo_angles: tuple[float, float],
     Thrust is counted forward while the swing pushes (positive rate) and backward while it
     recovers; yaw moment = (right - left net force) x lateral offset (+ turns left).
     """
-    servo = np.clip(np.asarray(servo_angles, dtype=float), geometry.servo_min, geometry.servo_max)
+    servo = checked_servo(geometry, servo_angles)
     rates = np.clip(np.asarray(swing_rates, dtype=float), -MAX_SWING_RATE_RAD_S,
                     MAX_SWING_RATE_RAD_S)
     point = evaluate(geometry, servo, rates, water_speed)

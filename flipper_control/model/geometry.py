@@ -1,13 +1,12 @@
 """Flipper geometry and constants, loaded and validated from config/flipper_geometry.yaml."""
 
 from dataclasses import dataclass, field
-import os
 from pathlib import Path
 
 import numpy as np
 
 from flipper_control.model.errors import GeometryError, ModelError
-from flipper_control.yaml_file import read_yaml
+from flipper_control.yaml_file import config_dir, read_yaml
 
 DEFAULT_GEOMETRY_FILE = 'flipper_geometry.yaml'
 
@@ -74,18 +73,6 @@ class Geometry:
         """Return a copy with another L1 (used when fitting it)."""
         from dataclasses import replace
         return replace(self, pivot_offset=pivot_offset)
-
-
-def config_dir() -> Path:
-    """Return config/: the installed share folder if the package is installed, else the tree's."""
-    env = os.environ.get('FLIPPER_CONFIG_DIR')
-    if env:
-        return Path(env)
-    source_tree = Path(__file__).resolve().parents[2] / 'config'
-    if source_tree.is_dir():
-        return source_tree
-    from ament_index_python.packages import get_package_share_directory
-    return Path(get_package_share_directory('flipper_control')) / 'config'
 
 
 def _build(raw: dict) -> Geometry:

@@ -13,6 +13,14 @@ from flipper_control.model.errors import checked_array, ModelError
 from flipper_control.model.geometry import Geometry
 
 SIDES = ('left', 'right')
+# Toes a and f turn with the servo, one to each side: the total spread is twice the servo
+# angle (servo 0-90 deg gives a 0-180 deg fan). The one owner of that factor.
+SPREAD_PER_SERVO = 2.0
+
+
+def servo_of_spread(spread: ArrayLike) -> NDArray[np.float64]:
+    """Return the servo angle (rad) of a total spread (rad), unchecked (the driver clamps)."""
+    return np.asarray(spread, dtype=np.float64) / SPREAD_PER_SERVO
 
 
 def checked_servo(geometry: Geometry, servo_angle: ArrayLike) -> NDArray[np.float64]:
@@ -35,7 +43,7 @@ def toe_angles(geometry: Geometry, servo_angle: ArrayLike, side: str = 'left') -
 
 def spread_angle(geometry: Geometry, servo_angle: ArrayLike) -> NDArray:
     """Total spread (rad) between toes a and f: the paper's thetaz, twice the servo angle."""
-    return 2.0 * checked_servo(geometry, servo_angle)
+    return SPREAD_PER_SERVO * checked_servo(geometry, servo_angle)
 
 
 def sub_spread_angles(geometry: Geometry, servo_angle: ArrayLike) -> NDArray:
@@ -47,6 +55,6 @@ def sub_spread_angles(geometry: Geometry, servo_angle: ArrayLike) -> NDArray:
 
 def servo_from_spread(geometry: Geometry, spread: ArrayLike) -> NDArray:
     """Inverse kinematics: the servo angle (rad) that gives a total spread (rad)."""
-    checked = checked_array('spread_angle', spread, 2.0 * geometry.servo_min,
-                            2.0 * geometry.servo_max)
-    return checked / 2.0
+    checked = checked_array('spread_angle', spread, SPREAD_PER_SERVO * geometry.servo_min,
+                            SPREAD_PER_SERVO * geometry.servo_max)
+    return servo_of_spread(checked)

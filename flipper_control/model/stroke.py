@@ -16,47 +16,85 @@ the yaw rate is the mean yaw moment over the yaw damping (docs/model.md, "stroke
 """
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
 from numpy.typing import NDArray
 
 from flipper_control.model.area import total_area
-from flipper_control.model.errors import checked_array, ModelError
+from flipper_control.model.errors import ModelError
 from flipper_control.model.geometry import Geometry
 from flipper_control.model.hydro import hydrodynamics
 from flipper_control.model.kinematics import servo_from_spread
+from flipper_control.phases import Phase, SWIMMING
 
 FLIPPER_TYPES = ('active', 'fixed', 'passive_folding', 'passive_spring')
-PHASE_PUSH, PHASE_GLIDE, PHASE_RECOVER = 1, 2, 3  # the FlipperCommand.PHASE_* values
+
+
+# Phase bounds: shorter than a control tick cannot be commanded (and a tiny one would never
+# advance the clock); longer would leave the flipper spread open for minutes.
+MIN_SWING_PHASE_S = 0.01
+MAX_PHASE_S = 30.0
+STROKE_FIELDS = ('left_spread', 'right_spread', 'closed_spread', 'swing_amplitude',
+                 'push_velocity', 'recover_velocity', 'glide_duration')
+SPREAD_FIELDS = ('left_spread', 'right_spread', 'closed_spread')
 
 
 @dataclass(frozen=True)
 class StrokeParams:
-    """Gait of one stroke; spreads are total spreads (rad), rates rad/s, time s."""
+    """One stroke: total spreads (rad), swing amplitude (rad), rates (rad/s), glide (s).
 
-    left_spread: float
-    right_spread: float
-    closed_spread: float
-    swing_amplitude: float
-    push_velocity: float
-    recover_velocity: float
-    glide_duration: float
+    The one stroke type: the gait core's Gait (gait/params.py) extends it with the mode and
+    the preset name, so the model swims a Gait as it is, and both share these checks.
+    """
 
-    def validated(self) -> 'StrokeParams':
-        """Raise ModelError naming the first bad field; return self."""
-        for name in ('left_spread', 'right_spread', 'closed_spread'):
-            checked_array(name, getattr(self, name), 0.0, np.pi)
-        checked_array('swing_amplitude', self.swing_amplitude, 1e-3, np.pi)
-        checked_array('push_velocity', self.push_velocity, 1e-3, 200.0)
-        checked_array('recover_velocity', self.recover_velocity, 1e-3, 200.0)
-        checked_array('glide_duration', self.glide_duration, 0.0, 60.0)
-        return self
+    left_spread: float = 0.0
+    right_spread: float = 0.0
+    closed_spread: float = 0.0
+    swing_amplitude: float = 0.8
+    push_velocity: float = 5.0
+    recover_velocity: float = 2.0
+    glide_duration: float = 0.3
 
     @property
     def durations(self) -> tuple[float, float, float]:
         """(push, glide, recover) durations (s)."""
         return (self.swing_amplitude / self.push_velocity, self.glide_duration,
                 self.swing_amplitude / self.recover_velocity)
+
+    def value_problem(self) -> str | None:
+        """Return why a value cannot be used (NaN, inf, a spread outside [0, pi]), or None."""
+        for name in STROKE_FIELDS:
+            if not math.isfinite(getattr(self, name)):
+                return f'{name} must be finite, got {getattr(self, name)}'
+        for name in SPREAD_FIELDS:
+            if not 0.0 <= getattr(self, name) <= math.pi:
+                return f'{name}={getattr(self, name):.4g} rad is outside [0, pi]'
+        return None
+
+    def swing_problem(self) -> str | None:
+        """Return why the swing cannot be stroked (rates, amplitude, phase lengths), or None."""
+        for name in ('push_velocity', 'recover_velocity'):
+            if getattr(self, name) <= 0.0:
+                return f'{name} must be > 0 rad/s'
+        if not 0.0 < self.swing_amplitude <= 2 * math.pi:
+            return 'swing_amplitude must be in (0, 2 pi] rad'
+        if not 0.0 <= self.glide_duration <= MAX_PHASE_S:
+            return f'glide_duration must be within [0, {MAX_PHASE_S:g}] s'
+        push, _, recover = self.durations
+        for phase, seconds, rate in (('push', push, 'push_velocity'),
+                                     ('recover', recover, 'recover_velocity')):
+            if not MIN_SWING_PHASE_S <= seconds <= MAX_PHASE_S:
+                return (f'the {phase} phase would last {seconds:.3g} s (swing_amplitude / '
+                        f'{rate}); it must be within [{MIN_SWING_PHASE_S:g}, {MAX_PHASE_S:g}] s')
+        return None
+
+    def validated(self) -> 'StrokeParams':
+        """Raise ModelError naming the first problem; return self."""
+        problem = self.value_problem() or self.swing_problem()
+        if problem:
+            raise ModelError(problem)
+        return self
 
 
 @dataclass
@@ -81,7 +119,7 @@ class StrokeSeries:
 def _phase_grid(params: StrokeParams, dt: float) -> tuple[NDArray, NDArray, NDArray]:
     """Time, phase and elapsed-in-phase arrays over one stroke."""
     times, phases, elapsed, start = [], [], [], 0.0
-    for phase, duration in zip((PHASE_PUSH, PHASE_GLIDE, PHASE_RECOVER), params.durations):
+    for phase, duration in zip(SWIMMING, params.durations):
         count = max(int(np.ceil(duration / dt)), 1) if duration > 0 else 0
         local = np.linspace(0.0, duration, count, endpoint=False)
         times.append(start + local)
@@ -97,7 +135,7 @@ def _relax(start: float, target: float, elapsed: NDArray, tau: float) -> NDArray
 
 def _spread_series(geometry: Geometry, flipper_type: str, open_spread: float, closed: float,
                    phase: NDArray, elapsed: NDArray, recover_force_open: float) -> NDArray:
-    push, recover = phase == PHASE_PUSH, phase == PHASE_RECOVER
+    push, recover = phase == Phase.PUSH, phase == Phase.RECOVER
     if flipper_type == 'active':
         return np.where(push, open_spread, closed)
     if flipper_type == 'fixed':
@@ -120,7 +158,7 @@ def stroke_series(geometry: Geometry, params: StrokeParams, flipper_type: str = 
         raise ModelError(f'flipper_type must be one of {FLIPPER_TYPES}, got {flipper_type!r}')
     params.validated()
     time, phase, elapsed = _phase_grid(params, dt)
-    omega = np.select([phase == PHASE_PUSH, phase == PHASE_RECOVER],
+    omega = np.select([phase == Phase.PUSH, phase == Phase.RECOVER],
                       [params.push_velocity, -params.recover_velocity], 0.0)
     rows = []
     for open_spread in (params.left_spread, params.right_spread):

@@ -4,17 +4,18 @@ import math
 import sys
 
 from geometry_msgs.msg import Vector3Stamped
+import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from flipper_control.hardware.calibration import JOINTS
 from flipper_control.model.errors import ModelError
 from flipper_control.model.estimate import estimate_pair
 from flipper_control.model.geometry import load_geometry
 from flipper_control.model.hydro import incident_water_speed
+from flipper_control.model.kinematics import servo_from_spread
 from flipper_control.nodes.common import ConfigurationError, describe, run_node
 from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate, FlipperSideEstimate
-
-JOINTS = ('left_spread', 'left_swing', 'right_spread', 'right_swing')
 
 
 class Estimator(Node):
@@ -46,8 +47,11 @@ class Estimator(Node):
                   message.left.swing_velocity, message.right.swing_velocity)
         if not all(math.isfinite(v) for v in values):
             return self._reject('flipper/command')
-        self._publish(FlipperEstimate.SOURCE_COMMANDED, message.header.stamp,
-                      (values[0] / 2, values[1] / 2), values[2:])
+        try:
+            servo = servo_from_spread(self.geometry, values[:2])
+        except ModelError:
+            return self._reject('flipper/command')
+        self._publish(FlipperEstimate.SOURCE_COMMANDED, message.header.stamp, servo, values[2:])
 
     def _on_joints(self, message: JointState) -> None:
         positions = dict(zip(message.name, message.position))
@@ -60,8 +64,11 @@ class Estimator(Node):
             rates = ((positions['left_swing'] - self._last_swing[1]) / dt,
                      (positions['right_swing'] - self._last_swing[2]) / dt)
         self._last_swing = (now, positions['left_swing'], positions['right_swing'])
-        self._publish(FlipperEstimate.SOURCE_MEASURED, message.header.stamp,
-                      (positions['left_spread'], positions['right_spread']), rates)
+        # The driver takes Get Position replies a little outside the calibrated range
+        # (REPLY_MARGIN_QUS): a reading at a stop is the stop, not an invalid angle.
+        servo = np.clip([positions['left_spread'], positions['right_spread']],
+                        self.geometry.servo_min, self.geometry.servo_max)
+        self._publish(FlipperEstimate.SOURCE_MEASURED, message.header.stamp, servo, rates)
 
     def _reject(self, topic: str) -> None:
         self.rejected += 1

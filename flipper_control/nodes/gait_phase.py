@@ -11,11 +11,11 @@ from rclpy.node import Node
 from rclpy.task import Future
 from std_srvs.srv import Trigger
 
-from flipper_control.gait.machine import GaitMachine, PHASE_IDLE, PHASE_NAMES
+from flipper_control.gait.errors import GaitError
+from flipper_control.gait.machine import GaitMachine
 from flipper_control.gait.params import (
     apply_limits,
     Gait,
-    GaitError,
     GaitLimits,
     load_presets,
     MODE_STOP,
@@ -26,11 +26,13 @@ from flipper_control.gait.steering import adapt_to_current, TwistMap
 from flipper_control.hardware.calibration import load_calibration
 from flipper_control.hardware.errors import CalibrationError
 from flipper_control.model.errors import ModelError
-from flipper_control.model.geometry import config_dir, load_geometry
+from flipper_control.model.geometry import load_geometry
 from flipper_control.model.hydro import incident_water_speed, MAX_WATER_SPEED_M_S
-from flipper_control.model.stroke import predict_swim, StrokeParams
+from flipper_control.model.stroke import predict_swim
 from flipper_control.nodes.common import ConfigurationError, describe, run_node
 from flipper_control.nodes.conversions import gait_from_msg, gait_to_msg, side_to_msg
+from flipper_control.phases import Phase
+from flipper_control.yaml_file import config_dir
 from flipper_interfaces_msgs.action import Swim
 from flipper_interfaces_msgs.msg import FlipperCommand, GaitState
 from flipper_interfaces_msgs.srv import SetGait
@@ -219,7 +221,7 @@ class GaitPhase(Node):
             result.message = f'rejected: {error}'
             goal_handle.abort()
             return result
-        prediction = self._predictor.submit(predict_swim, self.geometry, _stroke_params(gait),
+        prediction = self._predictor.submit(predict_swim, self.geometry, gait,
                                             PREDICTION_STROKES)
         cancelling = False
         while True:
@@ -239,7 +241,7 @@ class GaitPhase(Node):
             goal_handle.publish_feedback(Swim.Feedback(
                 stroke=self.machine.stroke, phase=self.machine.phase,
                 predicted_distance=result.predicted_distance))
-            if self.machine.phase == PHASE_IDLE:
+            if self.machine.phase == Phase.IDLE:
                 self.active_goal = None
                 if cancelling:
                     result.message = 'cancelled: parked at a safe point'
@@ -258,7 +260,7 @@ class GaitPhase(Node):
         self.command_pub.publish(message)
         self._last_output = output
         if output.phase_changed:
-            self.get_logger().info(f'stroke {output.stroke}: {PHASE_NAMES[output.phase]}')
+            self.get_logger().info(f'stroke {output.stroke}: {Phase(output.phase).name}')
             self._publish_state()
             if not self._wakeup.done():
                 self._wakeup.set_result(True)
@@ -277,12 +279,6 @@ class GaitPhase(Node):
                           params=gait_to_msg(self.machine.gait))
         state.header.stamp = self.get_clock().now().to_msg()
         self.state_pub.publish(state)
-
-
-def _stroke_params(gait: Gait) -> StrokeParams:
-    return StrokeParams(gait.left_spread, gait.right_spread, gait.closed_spread,
-                        gait.swing_amplitude, gait.push_velocity, gait.recover_velocity,
-                        gait.glide_duration)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -17,13 +17,14 @@ from flipper_control.hardware.pty_port import PtyPort
 from flipper_control.hardware.servo_model import DEFAULT_TIME_CONSTANT_S, ServoBank
 from flipper_control.model.errors import ModelError
 from flipper_control.model.evaluate import ModelTable
-from flipper_control.model.geometry import config_dir, load_geometry
+from flipper_control.model.geometry import load_geometry
 from flipper_control.nodes.common import (
     ConfigurationError,
     describe,
     port_or_mock_link,
     run_node,
 )
+from flipper_control.yaml_file import config_dir
 from flipper_interfaces_msgs.srv import InjectFault
 
 FAULTS = ('drop_link', 'garbage', 'slow', 'silent', 'stuck_channel', 'clear')

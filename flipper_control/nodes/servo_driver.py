@@ -32,7 +32,6 @@ from flipper_control.hardware.errors import CalibrationError, MaestroError
 from flipper_control.hardware.protocol import error_names
 from flipper_control.hardware.realtime import make_process_realtime
 from flipper_control.hardware.serial_link import SerialLink
-from flipper_control.model.geometry import config_dir
 from flipper_control.namespace import DRIVER_STATUS_SUFFIX
 from flipper_control.nodes.common import (
     declare_executor,
@@ -40,6 +39,7 @@ from flipper_control.nodes.common import (
     port_or_mock_link,
     run_node,
 )
+from flipper_control.yaml_file import config_dir
 from flipper_interfaces_msgs.msg import FlipperCommand
 
 AUTOSTART_RETRY_S = 1.0

@@ -22,7 +22,6 @@ import rclpy
 from rclpy.signals import SignalHandlerOptions
 
 from flipper_control.hardware.pty_port import mock_link_path
-from flipper_control.model.geometry import config_dir
 from flipper_control.namespace import (
     namespace_ros_args,
     NamespaceError,
@@ -36,6 +35,7 @@ from flipper_control.nodes.common import (
     SUPERVISOR_PID_ENV,
 )
 from flipper_control.tools.liveness import DEFAULT_STALL_TIMEOUT_S, HEARTBEATS, LivenessWatch
+from flipper_control.yaml_file import config_dir
 
 STOP_TIMEOUT_S = 0.6
 # servo_driver holds the safe pose park_s (0.5 s) before it stops pulses and exits.

@@ -37,8 +37,9 @@ from flipper_control.hardware.driver_core import DriverConfig, DriverCore
 from flipper_control.hardware.driver_io import DriverIO
 from flipper_control.hardware.errors import CalibrationError, MaestroError
 from flipper_control.hardware.serial_link import SerialLink
-from flipper_control.model.geometry import config_dir, load_geometry
+from flipper_control.model.geometry import load_geometry
 from flipper_control.model.kinematics import spread_angle
+from flipper_control.yaml_file import config_dir
 
 JOG_SPEED = 20            # Maestro units, (0.25 us)/(10 ms): 500 us/s, a slow, safe jog
 START_WINDOW_US = 100.0   # +-, around the file's neutral pulse
@@ -376,7 +377,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         calibration = load_calibration(args.calibration)
         rig = Rig(args.port, args.baud, calibration)
-    except MaestroError as error:   # CalibrationError included
+    except (CalibrationError, MaestroError) as error:
         print(f'flipper_calibrate: error: {error}', file=sys.stderr)
         return 2
     try:

@@ -11,6 +11,7 @@ from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
+from flipper_control.hardware.calibration import JOINTS
 from flipper_control.namespace import driver_status
 from flipper_control.plots import ESTIMATE_COLUMNS, estimate_row, plot_estimates
 from flipper_interfaces_msgs.action import Swim
@@ -23,6 +24,10 @@ PARK_TOLERANCE_RAD = 0.03
 
 class Stopped(Exception):
     """The operator pressed Ctrl-C, or a child died."""
+
+
+class DemoError(Exception):
+    """The demo cannot go on (a wait timed out, a goal was rejected); one line says why."""
 
 
 class DemoClient:
@@ -63,7 +68,7 @@ class DemoClient:
             if self.stop['requested'] or self.supervisor.failure():
                 raise Stopped(what)
             if time.monotonic() > deadline:
-                raise TimeoutError(f'timed out after {timeout:g} s waiting for {what}')
+                raise DemoError(f'timed out after {timeout:g} s waiting for {what}')
             self.executor.spin_once(timeout_sec=0.05)
 
     def swim_preset(self, preset: str, strokes: int) -> Swim.Result:
@@ -81,7 +86,7 @@ class DemoClient:
         self.spin_until(sent.done, 10.0, f'{preset} goal acceptance')
         handle = sent.result()
         if not handle.accepted:
-            raise RuntimeError(f'swim goal {preset} rejected')
+            raise DemoError(f'swim goal {preset} rejected')
         result = handle.get_result_async()
         self.spin_until(result.done, 10.0 + 5.0 * strokes, f'{preset} result')
         return result.result().result
@@ -130,8 +135,8 @@ def run_demo(run_dir: Path, stop: dict, supervisor, namespace: str = '') -> int:
             mode=GaitParams.MODE_STOP)))
         client.spin_until(future.done, 5.0, 'stop')
         client.spin_until(lambda: client.phases and client.phases[-1][1] == 0, 5.0, 'idle')
-        client.spin_until(lambda: all(abs(client.mock.get(n, 1.0)) < PARK_TOLERANCE_RAD for n in (
-            'left_spread', 'right_spread', 'left_swing', 'right_swing')), 5.0, 'parked servos')
+        client.spin_until(lambda: all(abs(client.mock.get(n, 1.0)) < PARK_TOLERANCE_RAD
+                                      for n in JOINTS), 5.0, 'parked servos')
         end = time.monotonic() + 1.1   # one more diagnostics message with the final counters
         client.spin_until(lambda: time.monotonic() > end, 2.0, 'final diagnostics')
         run_dir.mkdir(parents=True, exist_ok=True)
@@ -143,7 +148,7 @@ def run_demo(run_dir: Path, stop: dict, supervisor, namespace: str = '') -> int:
     except Stopped as why:
         print(f'demo: stopped while waiting for {why}', flush=True)
         return 130 if stop['requested'] else 1
-    except (TimeoutError, RuntimeError) as error:
+    except DemoError as error:
         print(f'demo: error: {error}; see {run_dir / "logs"}', flush=True)
         return 1
     finally:

@@ -27,7 +27,7 @@ from flipper_control.hardware.protocol import (
     REPLY_LENGTH,
 )
 from flipper_control.hardware.serial_link import SerialLink
-from flipper_control.model.geometry import config_dir
+from flipper_control.yaml_file import config_dir
 
 # The Maestro's two USB serial ports: interface 00 takes commands, 02 is the TTL port.
 BY_ID_PATTERN = '/dev/serial/by-id/usb-Pololu_Corporation_Pololu_*Servo_Controller*-if00'

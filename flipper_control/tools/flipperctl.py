@@ -17,12 +17,12 @@ from std_srvs.srv import Trigger
 
 from flipper_control.namespace import driver_status, NamespaceError, robot_namespace
 from flipper_control.nodes.common import prefer_udp_transport
+from flipper_control.phases import phase_name
 from flipper_control.tools import EARLY_SIGNALS
 from flipper_interfaces_msgs.action import Swim
 from flipper_interfaces_msgs.msg import FlipperEstimate, GaitParams, GaitState
 from flipper_interfaces_msgs.srv import SetGait
 
-PHASES = ('IDLE', 'PUSH', 'GLIDE', 'RECOVER', 'HOLD')
 MODES = {'stop': GaitParams.MODE_STOP, 'swim': GaitParams.MODE_SWIM, 'hold': GaitParams.MODE_HOLD}
 CALL_ATTEMPT_S = 1.0
 SPIN_S = 0.05   # a signal is acted on within this (Python runs its handler between spins)
@@ -156,7 +156,7 @@ def _swim(ctl: Ctl, args) -> int:
     def feedback(message) -> None:
         f = message.feedback
         total = args.strokes or 'inf'
-        print(f'\r  stroke {f.stroke}/{total}  {PHASES[f.phase]:<8} predicted '
+        print(f'\r  stroke {f.stroke}/{total}  {phase_name(f.phase):<8} predicted '
               f'{f.predicted_distance * 100:6.1f} cm', end='', flush=True)
 
     handle = ctl.wait(client.send_goal_async(goal, feedback_callback=feedback), 'flipper/swim')
@@ -242,7 +242,7 @@ def _status(ctl: Ctl, args) -> int:
 
 def _print_gait(state: GaitState) -> None:
     p = state.params
-    print(f'gait: {PHASES[state.phase]} stroke {state.stroke} ({state.phase_elapsed:.2f}/'
+    print(f'gait: {phase_name(state.phase)} stroke {state.stroke} ({state.phase_elapsed:.2f}/'
           f'{state.phase_duration:.2f} s); preset {p.preset or "-"}; left '
           f'{math.degrees(p.left_spread):.0f} deg, right {math.degrees(p.right_spread):.0f} deg, '
           f'push {p.push_velocity:.2f} rad/s')

@@ -5,10 +5,9 @@ from pathlib import Path
 import sys
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from ros_helpers import fill_message  # noqa: E402
+from ros_helpers import fill_message, spin_peer  # noqa: E402
 
 from flipper_interfaces_msgs.msg import FlipperCommand  # noqa: E402
 
@@ -19,13 +18,7 @@ def main() -> None:
     message = fill_message(FlipperCommand(), json.loads(sys.argv[1]))
     publisher = node.create_publisher(FlipperCommand, 'flipper/command', 10)
     node.create_timer(0.05, lambda: publisher.publish(message))
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    spin_peer(node)
 
 
 if __name__ == '__main__':

@@ -1,15 +1,20 @@
 """Throwaway peer: a SetGait service and a Swim action server with simple, checkable rules."""
 
 import math
+from pathlib import Path
+import sys
 import time
 
 import rclpy
 from rclpy.action import ActionServer
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 
 from flipper_interfaces_msgs.action import Swim
 from flipper_interfaces_msgs.msg import FlipperCommand
 from flipper_interfaces_msgs.srv import SetGait
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from ros_helpers import spin_peer  # noqa: E402
 
 STROKE_DISTANCE_M = 0.05
 
@@ -50,15 +55,7 @@ def main() -> None:
     node = rclpy.create_node('test_gait_servers')
     node.create_service(SetGait, 'flipper/set_gait', set_gait)
     ActionServer(node, Swim, 'flipper/swim', swim)
-    executor = MultiThreadedExecutor()
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    spin_peer(node, MultiThreadedExecutor())
 
 
 if __name__ == '__main__':

@@ -6,13 +6,16 @@ pulses, {"event": "lock"} for the first estop_lock message after silence (argv[1
 
 import json
 import math
+from pathlib import Path
 import sys
 import time
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from ros_helpers import spin_peer  # noqa: E402
 
 
 def main() -> None:
@@ -38,13 +41,7 @@ def main() -> None:
 
     node.create_subscription(JointState, 'mock/joint_states', on_mock, 10)
     node.create_subscription(Bool, 'estop_lock', on_lock, 10)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    spin_peer(node)
 
 
 if __name__ == '__main__':

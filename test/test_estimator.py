@@ -1,0 +1,89 @@
+"""The estimator node's numbers: commanded and measured sources against the model itself."""
+
+import math
+
+import pytest
+from ros_helpers import executable, NodeProcess, spin_until, wait_for_publisher
+from sensor_msgs.msg import JointState
+
+from flipper_control.hardware.calibration import JOINTS
+from flipper_control.model.estimate import estimate_pair
+from flipper_control.model.geometry import load_geometry
+from flipper_control.model.kinematics import servo_of_spread
+from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate
+
+pytestmark = [pytest.mark.system, pytest.mark.timeout(90)]
+
+SIDE_FIELDS = ('servo_angle', 'spread_angle', 'area', 'thrust', 'drag', 'swing_speed',
+               'servo_torque_required')
+
+
+def _assert_side_matches(side, expected: dict) -> None:
+    for name in SIDE_FIELDS:
+        assert getattr(side, name) == pytest.approx(expected[name], rel=1e-9, abs=1e-12), name
+    assert list(side.sub_areas) == pytest.approx(expected['sub_areas'], rel=1e-9)
+    assert list(side.toe_angles) == pytest.approx(expected['toe_angles'], rel=1e-9)
+
+
+@pytest.fixture
+def estimator(ros_node):
+    with NodeProcess([executable('estimator')]) as process:
+        received: list[FlipperEstimate] = []
+        ros_node.create_subscription(FlipperEstimate, 'flipper/estimate', received.append, 50)
+        wait_for_publisher(ros_node, 'flipper/estimate', 30.0)
+        yield ros_node, received, process
+
+
+def test_commanded_spreads_and_swing_rates_give_the_models_estimate(estimator):
+    node, received, _ = estimator
+    publisher = node.create_publisher(FlipperCommand, 'flipper/command', 10)
+    command = FlipperCommand(phase=FlipperCommand.PHASE_PUSH)
+    command.left.spread_angle, command.left.swing_velocity = math.radians(155), 5.0
+    command.right.spread_angle, command.right.swing_velocity = math.radians(85), 5.0
+
+    def commanded() -> list[FlipperEstimate]:
+        publisher.publish(command)
+        return [e for e in received if e.source == FlipperEstimate.SOURCE_COMMANDED]
+    spin_until(node, commanded, 30.0, 'a commanded estimate')
+    estimate = commanded()[-1]
+    expected = estimate_pair(load_geometry(), tuple(servo_of_spread(
+        [command.left.spread_angle, command.right.spread_angle])), (5.0, 5.0), 0.0)
+    _assert_side_matches(estimate.left, expected.left)
+    _assert_side_matches(estimate.right, expected.right)
+    assert estimate.total_thrust == pytest.approx(expected.total_thrust, rel=1e-9)
+    assert estimate.yaw_moment == pytest.approx(expected.yaw_moment, rel=1e-9)
+
+
+def test_measured_servo_angles_and_swing_rate_from_two_readings(estimator):
+    node, received, _ = estimator
+    publisher = node.create_publisher(JointState, 'joint_states', 10)
+    readings = [(0.0, {'left_spread': 0.5, 'right_spread': 1.0, 'left_swing': 0.1,
+                       'right_swing': -0.1}),
+                (0.1, {'left_spread': 0.5, 'right_spread': 1.0, 'left_swing': 0.4,
+                       'right_swing': -0.2})]
+
+    def measured() -> list[FlipperEstimate]:
+        for stamp, positions in readings:
+            message = JointState(name=list(JOINTS), position=[positions[n] for n in JOINTS])
+            message.header.stamp.sec, message.header.stamp.nanosec = 100, int(stamp * 1e9)
+            publisher.publish(message)
+        return [e for e in received if e.source == FlipperEstimate.SOURCE_MEASURED
+                and abs(e.left.swing_speed) > 0]
+    spin_until(node, measured, 30.0, 'a measured estimate with a swing rate')
+    estimate = measured()[-1]
+    # rates: (0.4 - 0.1) / 0.1 = 3 rad/s left, (-0.2 + 0.1) / 0.1 = -1 rad/s right
+    expected = estimate_pair(load_geometry(), (0.5, 1.0), (3.0, -1.0), 0.0)
+    _assert_side_matches(estimate.left, expected.left)
+    _assert_side_matches(estimate.right, expected.right)
+
+
+def test_a_command_outside_the_spread_range_is_rejected_and_counted(estimator):
+    node, received, process = estimator
+    publisher = node.create_publisher(FlipperCommand, 'flipper/command', 10)
+    command = FlipperCommand()
+    command.left.spread_angle = 4.0   # > pi
+    spin_until(node, lambda: publisher.publish(command) or 'ignored (' in process.output(),
+               30.0, 'the rejection logged')
+    assert not [e for e in received if e.source == FlipperEstimate.SOURCE_COMMANDED]
+    assert 'flipper/command with missing, NaN, inf or out-of-range values ignored (1 so far)' \
+        in process.output()
