@@ -121,10 +121,10 @@ def test_clamping_and_nan_rejection(rig):
              'swing 5 rad was not clamped to 0.8')
     for _ in range(5):  # well inside the 0.25 s watchdog: the last good target must stay
         rig.command(float('nan'), 1.0, 0.0)
+    rig.fresh_mock(3)   # 60 ms at the mock's 50 Hz
+    assert rig.near(left_spread=0.5, left_swing=0.8), 'a NaN command moved the servos'
     spin_until(rig.node, lambda: int(rig.diagnostics.get('rejected_commands', '0')) >= 5, 3.0,
                'five counted rejections')
-    rig.fresh_mock(3)
-    assert rig.near(left_spread=0.5, left_swing=0.8), 'a NaN command moved the servos'
     assert int(rig.diagnostics['clamps']) > 0
     assert rig.driver_process.process.poll() is None
 

@@ -159,7 +159,13 @@ def _swim(ctl: Ctl, args) -> int:
         print(f'\r  stroke {f.stroke}/{total}  {phase_name(f.phase):<8} predicted '
               f'{f.predicted_distance * 100:6.1f} cm', end='', flush=True)
 
-    handle = ctl.wait(client.send_goal_async(goal, feedback_callback=feedback), 'flipper/swim')
+    sent = client.send_goal_async(goal, feedback_callback=feedback)
+    try:
+        handle = ctl.wait(sent, 'flipper/swim')
+    except Interrupted:   # the goal may be accepted already: take the answer, then cancel
+        if not ctl.spin_until(sent.done, ctl.timeout) or not sent.result().accepted:
+            raise
+        return _cancel(ctl, sent.result(), sent.result().get_result_async())
     if not handle.accepted:
         raise CtlError('swim goal rejected (see gait_phase log for the reason)')
     result_future = handle.get_result_async()
