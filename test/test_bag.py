@@ -262,7 +262,7 @@ def test_flipper_bag_errors_are_one_line(tmp_path, args):
 
 
 def test_drop_count_from_one_publishers_sequence_gaps_and_only_then():
-    from flipper_control.nodes.recorder import TopicCounter
+    from flipper_control.bag.recording import TopicCounter
     counter = TopicCounter()
     counter.saw_publishers([[1] * 16])
     for sequence in (1, 2, 5, 6):
@@ -327,3 +327,39 @@ def test_a_damaged_chunk_is_skipped_its_span_said_and_the_rest_read(tmp_path):
                           str(tmp_path / 'e.csv'))
     assert export.returncode == 0 and f'wrote {len(times)} rows' in export.stdout
     assert 'damaged: ' in export.stderr
+
+
+def test_playback_keeps_the_recorded_spacing_scaled_by_rate_and_ticks_the_clock():
+    import threading
+    import time
+
+    from flipper_control.bag.playback import play
+
+    class Message:
+        def __init__(self, log_time_ns: int) -> None:
+            self.log_time_ns = log_time_ns
+
+    published, ticks = [], []
+    start = time.monotonic()
+    finished = play([Message(t) for t in (1_000_000_000, 1_100_000_000, 1_300_000_000)],
+                    1_000_000_000, 2.0, threading.Event(),
+                    lambda m: published.append((time.monotonic() - start, m.log_time_ns)),
+                    ticks.append)
+    assert finished and [t for _, t in published] == [1_000_000_000, 1_100_000_000,
+                                                      1_300_000_000]
+    assert published[1][0] >= 0.05 and published[2][0] >= 0.15   # 0.1 s and 0.3 s at rate 2
+    assert ticks == sorted(ticks) and len(ticks) >= 10   # /clock at 100 Hz while waiting
+    assert ticks[-1] <= 1_300_000_000
+
+
+def test_playback_stops_when_told():
+    import threading
+
+    from flipper_control.bag.playback import play
+
+    class Message:
+        log_time_ns = 10_000_000_000   # 10 s after the start
+
+    stop = threading.Event()
+    stop.set()
+    assert play([Message()], 0, 1.0, stop, lambda m: None) is False

@@ -219,3 +219,14 @@ def test_fast_body_integration_matches_scipy_solve_ivp():
     fast = body_positions(force, np.diff(series.time, append=period), 3, mass, drag)
     assert fast[-1] > 0
     assert np.allclose(fast, reference, rtol=0.01, atol=1e-5)
+
+
+def test_the_geometry_schema_limits_the_servo_range_to_the_servo_travel():
+    import json
+
+    from flipper_control.model.kinematics import SERVO_TRAVEL_RAD
+    from flipper_control.yaml_file import SCHEMA_DIR
+
+    schema = json.loads((SCHEMA_DIR / 'flipper_geometry.schema.json').read_text())
+    items = schema['properties']['servo_range_rad']['items']
+    assert (items['minimum'], items['maximum']) == pytest.approx(SERVO_TRAVEL_RAD)

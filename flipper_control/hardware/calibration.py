@@ -1,10 +1,10 @@
 """Per-joint servo calibration: joint angle (rad) <-> pulse (quarter-microseconds)."""
 
 from dataclasses import dataclass, fields
-import math
 from pathlib import Path
 
 from flipper_control.hardware.errors import CalibrationError
+from flipper_control.model.kinematics import SERVO_TRAVEL_RAD
 from flipper_control.yaml_file import read_yaml
 
 JOINTS = ('left_spread', 'left_swing', 'right_spread', 'right_swing')
@@ -75,9 +75,11 @@ def _check_joint(where: str, joint: JointCalibration) -> None:
         raise CalibrationError(f'{where}: angle_min_rad must be < angle_max_rad')
     if not joint.angle_min_rad <= joint.neutral_rad <= joint.angle_max_rad:
         raise CalibrationError(f'{where}: neutral_rad must lie within the angle range')
-    if 'spread' in joint.name and not (0.0 <= joint.angle_min_rad
-                                       and joint.angle_max_rad <= math.pi / 2 + 1e-9):
-        raise CalibrationError(f'{where}: spread servo angles must lie within [0, pi/2]')
+    low, high = SERVO_TRAVEL_RAD
+    if 'spread' in joint.name and not (low <= joint.angle_min_rad
+                                       and joint.angle_max_rad <= high + 1e-9):
+        raise CalibrationError(f'{where}: spread servo angles must lie within the servo travel '
+                               f'[{low:g}, {high:.4g}] rad (0..90 deg)')
 
 
 def load_calibration(path: str | Path) -> Calibration:

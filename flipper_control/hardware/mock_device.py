@@ -31,6 +31,10 @@ class Channel:
     stuck: bool = False
 
 
+SLOW_REPLY_S = 0.2   # the 'slow' fault's extra reply delay
+DEVICE_FAULTS = ('garbage', 'slow', 'silent', 'stuck_channel')
+
+
 @dataclass
 class Faults:
     garbage: bool = False     # replies replaced by random bytes
@@ -133,6 +137,27 @@ class MockMaestro:
             channel.target = channel.home
             if channel.home == 0:
                 channel.position = 0.0
+
+    def inject(self, fault: str, channel: int = 0) -> None:
+        """Start a device fault (DEVICE_FAULTS); ValueError for an unknown one or channel."""
+        if fault == 'garbage':
+            self.faults.garbage = True
+        elif fault == 'slow':
+            self.faults.reply_delay_s = SLOW_REPLY_S
+        elif fault == 'silent':
+            self.faults.silent = True
+        elif fault == 'stuck_channel':
+            if not 0 <= channel < self.channel_count:
+                raise ValueError(f'channel {channel} outside 0..{self.channel_count - 1}')
+            self.channels[channel].stuck = True
+        else:
+            raise ValueError(f'unknown device fault {fault!r}; known: {", ".join(DEVICE_FAULTS)}')
+
+    def clear_faults(self) -> None:
+        """End every fault: replies as normal, no channel stuck."""
+        self.faults = Faults()
+        for channel in self.channels:
+            channel.stuck = False
 
     def step(self, now: float) -> None:
         """Advance the servo outputs to time now (s) under the speed/acceleration limits."""

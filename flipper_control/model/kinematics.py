@@ -16,6 +16,10 @@ SIDES = ('left', 'right')
 # Toes a and f turn with the servo, one to each side: the total spread is twice the servo
 # angle (servo 0-90 deg gives a 0-180 deg fan). The one owner of that factor.
 SPREAD_PER_SERVO = 2.0
+# The spread servo's travel, 0..90 deg: the one range every config is checked against (the
+# geometry schema's servo_range_rad limit and the calibration's spread joints; a test ties
+# the schema's number to this).
+SERVO_TRAVEL_RAD = (0.0, np.pi / 2)
 
 
 def servo_of_spread(spread: ArrayLike) -> NDArray[np.float64]:

@@ -11,7 +11,7 @@ from sensor_msgs.msg import JointState
 
 from flipper_control.hardware.calibration import JOINTS, load_calibration
 from flipper_control.hardware.errors import CalibrationError
-from flipper_control.hardware.mock_device import MockMaestro
+from flipper_control.hardware.mock_device import DEVICE_FAULTS, MockMaestro
 from flipper_control.hardware.mock_server import MockServer
 from flipper_control.hardware.pty_port import PtyPort
 from flipper_control.hardware.servo_model import DEFAULT_TIME_CONSTANT_S, ServoBank
@@ -27,8 +27,7 @@ from flipper_control.nodes.common import (
 from flipper_control.yaml_file import config_dir
 from flipper_interfaces_msgs.srv import InjectFault
 
-FAULTS = ('drop_link', 'garbage', 'slow', 'silent', 'stuck_channel', 'clear')
-SLOW_REPLY_S = 0.2
+FAULTS = ('drop_link', *DEVICE_FAULTS, 'clear')   # drop_link and clear act on the port too
 # A Mini Maestro over USB: one full-speed USB frame (1 ms) each way for a query and its
 # reply through the CDC-ACM driver; we take 2 ms, at least as slow (docs/hardware.md).
 MINI_MAESTRO_USB_REPLY_S = 0.002
@@ -147,30 +146,20 @@ class MockHardware(Node):
         return response
 
     def _apply_fault(self, fault: str, channel: int) -> None:
-        faults = self.device.faults
         if fault == 'drop_link':
             self.port.close()
             self.server.drop_pending()
-        elif fault == 'garbage':
-            faults.garbage = True
-        elif fault == 'slow':
-            faults.reply_delay_s = SLOW_REPLY_S
-        elif fault == 'silent':
-            faults.silent = True
-        elif fault == 'stuck_channel':
-            self.device.channels[channel].stuck = True
-        else:
+        elif fault == 'clear':
             self._clear_locked()
+        else:
+            self.device.inject(fault, channel)
 
     def _clear_faults(self) -> None:
         with self.lock:
             self._clear_locked()
 
     def _clear_locked(self) -> None:
-        faults = self.device.faults
-        faults.garbage, faults.silent, faults.reply_delay_s = False, False, 0.0
-        for channel in self.device.channels:
-            channel.stuck = False
+        self.device.clear_faults()
         if not self.port.is_open:
             self._open_port()
 

@@ -2,18 +2,17 @@
 
 import sys
 import threading
-import time
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from flipper_control.bag.errors import BagError
+from flipper_control.bag.playback import play
 from flipper_control.bag.qos import playback_policies
 from flipper_control.bag.reader import BagReader, message_class
 from flipper_control.nodes.common import ConfigurationError, describe, run_node
 
-CLOCK_PERIOD_S = 0.01
 QUEUE_DEPTH = 100
 
 
@@ -111,26 +110,17 @@ class Replay(Node):
                                + (f', skipped {self.skipped}' if self.skipped else ''))
 
     def _play_once(self, rate: float) -> None:
-        wall_start = time.monotonic()
-        last_clock = 0.0
-        for message in self.reader.messages(self.topics, self.start_ns, self.end_ns):
-            due = wall_start + (message.log_time_ns - self.start_ns) / 1e9 / rate
-            while True:   # wait for the message's time, publishing /clock meanwhile
-                now = time.monotonic()
-                if self._stop.is_set():
-                    return
-                if self.clock_pub is not None and now - last_clock >= CLOCK_PERIOD_S:
-                    self._publish_clock(message.log_time_ns - int((due - now) * rate * 1e9))
-                    last_clock = now
-                if now >= due:
-                    break
-                time.sleep(min(due - now, CLOCK_PERIOD_S))
-            publisher = self._publisher(message.topic, message.type_name)
-            if publisher is None:
-                self.skipped[message.topic] = self.skipped.get(message.topic, 0) + 1
-                continue
-            publisher.publish(message.data)   # serialized bytes: no deserialization
-            self.published += 1
+        play(self.reader.messages(self.topics, self.start_ns, self.end_ns), self.start_ns, rate,
+             self._stop, self._publish_message,
+             self._publish_clock if self.clock_pub is not None else None)
+
+    def _publish_message(self, message) -> None:
+        publisher = self._publisher(message.topic, message.type_name)
+        if publisher is None:
+            self.skipped[message.topic] = self.skipped.get(message.topic, 0) + 1
+            return
+        publisher.publish(message.data)   # serialized bytes: no deserialization
+        self.published += 1
 
     def _publish_clock(self, stamp_ns: int) -> None:
         clock = Clock()

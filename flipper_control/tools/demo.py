@@ -13,7 +13,7 @@ from sensor_msgs.msg import JointState
 
 from flipper_control.hardware.calibration import JOINTS
 from flipper_control.namespace import driver_status
-from flipper_control.plots import ESTIMATE_COLUMNS, estimate_row, plot_estimates
+from flipper_control.tools.estimate_rows import ESTIMATE_COLUMNS, estimate_row, plot_estimates
 from flipper_interfaces_msgs.action import Swim
 from flipper_interfaces_msgs.msg import FlipperEstimate, GaitParams, GaitState
 from flipper_interfaces_msgs.srv import SetGait

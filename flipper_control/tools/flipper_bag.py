@@ -10,7 +10,7 @@ import numpy as np
 
 from flipper_control.bag.errors import BagError
 from flipper_control.bag.reader import BagReader, ros_messages
-from flipper_control.plots import estimate_row, plot_estimates
+from flipper_control.tools.estimate_rows import estimate_row, plot_estimates
 
 GAP_FACTOR = 5.0   # a gap is an interval over 5x the topic's median period
 PROGRESS_EVERY = 20000
