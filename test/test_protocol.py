@@ -126,7 +126,7 @@ def test_calibration_maps_angles_to_pulses_both_directions():
     (('pulse_max_us: 2000.0', 'pulse_max_us: 2600.0'),
      'joints.left_spread.pulse_max_us: 2600.0 is greater than the maximum of 2500'),
     (('angle_min_rad: -0.8', 'angle_min_rad: 0.9'), 'angle_min_rad must be < angle_max_rad'),
-    (('angle_max_rad: 1.5707963267948966', 'angle_max_rad: 2.0'), 'within \\[0, pi/2\\]'),
+    (('angle_max_rad: 1.5707963267948966', 'angle_max_rad: 2.0'), 'within the servo travel'),
     (('direction: 1\n', 'direction: 2\n'), r'joints.left_spread.direction: 2 is not one of'),
     (('speed: 0\n', 'speed: .nan\n'), 'joints.left_spread.speed: must be a finite number'),
     (('speed: 0\n', 'speed: 99999\n'),
