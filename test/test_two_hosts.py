@@ -120,6 +120,9 @@ def test_link_cut_stops_the_robot_and_it_stays_stopped_until_reset(hosts, tmp_pa
     try:
         events.wait(lambda e: e['event'] == 'lock', 60.0, "the operator's deadman on the robot")
         events.wait(lambda e: e['event'] == 'pulses' and e['on'], 60.0, 'pulses on the mock')
+        # The driver must have heard the deadman itself (the observer may have heard it first).
+        events.wait(lambda e: e['event'] == 'driver' and e['estop_lock'] == 'released', 30.0,
+                    'the driver to hear the deadman (diagnostics estop_lock=released)')
         status = _flipperctl(operator, 'status')
         assert status.returncode == 0, status.stderr   # the operator sees the robot's topics
 
@@ -127,6 +130,8 @@ def test_link_cut_stops_the_robot_and_it_stays_stopped_until_reset(hosts, tmp_pa
         _ip('-n', robot.namespace, 'link', 'set', robot.device, 'down')
         stopped = events.wait(lambda e: e['event'] == 'pulses' and not e['on'] and e['t'] > cut,
                               10.0, 'pulses off after the link cut')
+        events.wait(lambda e: e['event'] == 'driver' and e['estop'] == 'True' and e['t'] > cut,
+                    10.0, 'the e-stop in the diagnostics')
         restored = time.time()
         _ip('-n', robot.namespace, 'link', 'set', robot.device, 'up')
         heard = events.wait(lambda e: e['event'] == 'lock' and e['t'] > restored, 30.0,
@@ -150,4 +155,5 @@ def test_link_cut_stops_the_robot_and_it_stays_stopped_until_reset(hosts, tmp_pa
           f'(after its answer: {moving["t"] - answered:+.3f} s)')
     assert stopped['t'] - cut < CUT_TO_STOP_LIMIT_S
     driver_log = next(tmp_path.glob('run-*/logs/servo_driver.log')).read_text()
-    assert 'E-STOP engaged (estop_lock went silent)' in driver_log
+    assert 'E-STOP engaged (estop_lock went silent)' in driver_log, (
+        driver_log, deadman.output())

@@ -375,6 +375,14 @@ class DriverCore:
         low, high = sorted((joint.pulse_min_us * 4, joint.pulse_max_us * 4))
         return position == 0 or low - REPLY_MARGIN_QUS <= position <= high + REPLY_MARGIN_QUS
 
+    def lock_state(self, now: float) -> str:
+        """Say the estop_lock as the driver sees it: none (never heard), released, true, silent."""
+        if self._lock_seen is None:
+            return 'none'
+        if self._lock_true:
+            return 'true'
+        return 'silent' if now - self._lock_seen > self.config.estop_lock_timeout_s else 'released'
+
     def _lock_blocks(self, now: float) -> bool:
         """Tell whether a seen estop_lock publisher is true now or silent beyond its timeout."""
         return self._lock_seen is not None and (

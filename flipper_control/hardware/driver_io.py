@@ -100,8 +100,8 @@ class DriverIO:
         now = self.clock()
         with self.lock:
             events = self.core.step(now)
-        for event in events:
-            self.log('warn', event)
+        for event in events:   # state changes (e-stop, watchdog): rare, never throttled
+            self.log('event', event)
         if not self.link.is_open:
             self._reconnect(now)
             return

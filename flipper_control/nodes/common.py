@@ -2,11 +2,13 @@
 
 from collections.abc import Callable
 import ctypes
+from dataclasses import fields
 import os
 from pathlib import Path
 import signal
 import sys
 import threading
+from typing import TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
@@ -26,6 +28,8 @@ from flipper_control.namespace import robot_name
 from flipper_control.nodes import STOP_REQUESTED
 from flipper_control.yaml_file import yaml_problem
 
+T = TypeVar('T')
+
 
 def describe(description: str, read_only: bool = False, float_range: tuple | None = None,
              int_range: tuple | None = None) -> ParameterDescriptor:
@@ -38,6 +42,15 @@ def describe(description: str, read_only: bool = False, float_range: tuple | Non
         descriptor.integer_range = [IntegerRange(from_value=int_range[0], to_value=int_range[1],
                                                  step=1)]
     return descriptor
+
+
+def read_parameters(node: Node, kind: type[T]) -> T:
+    """Build a node's frozen parameter dataclass: each field read from the parameter of its name.
+
+    Read once after the declarations; a runtime change goes through the node's on-set
+    callback, which replaces the dataclass (dataclasses.replace) when it accepts the change.
+    """
+    return kind(**{item.name: node.get_parameter(item.name).value for item in fields(kind)})
 
 
 def port_or_mock_link(node: Node, port: str) -> str:

@@ -1,5 +1,6 @@
 """estimator: the flipper model applied to commanded and measured angles -> flipper/estimate."""
 
+from dataclasses import dataclass
 import math
 import sys
 
@@ -14,8 +15,20 @@ from flipper_control.model.estimate import estimate_pair
 from flipper_control.model.geometry import load_geometry
 from flipper_control.model.hydro import incident_water_speed
 from flipper_control.model.kinematics import servo_from_spread
-from flipper_control.nodes.common import ConfigurationError, describe, run_node
+from flipper_control.nodes.common import (
+    ConfigurationError,
+    describe,
+    read_parameters,
+    run_node,
+)
 from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate, FlipperSideEstimate
+
+
+@dataclass(frozen=True)
+class EstimatorParameters:
+    """The node's parameters as declared (names and meanings in the descriptors)."""
+
+    geometry_file: str
 
 
 class Estimator(Node):
@@ -24,8 +37,9 @@ class Estimator(Node):
         self.declare_parameter('geometry_file', '', describe(
             'model geometry YAML (drag form included); empty = config/flipper_geometry.yaml',
             True))
+        self.params = read_parameters(self, EstimatorParameters)
         try:
-            self.geometry = load_geometry(self.get_parameter('geometry_file').value or None)
+            self.geometry = load_geometry(self.params.geometry_file or None)
         except ModelError as error:
             raise ConfigurationError(str(error)) from error
         self.water_speed = 0.0

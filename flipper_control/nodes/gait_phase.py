@@ -1,6 +1,7 @@
 """gait_phase: the push / glide / recover gait on the node clock -> flipper/command."""
 
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, replace
 import math
 import sys
 
@@ -29,7 +30,12 @@ from flipper_control.model.errors import ModelError
 from flipper_control.model.geometry import load_geometry
 from flipper_control.model.hydro import incident_water_speed, MAX_WATER_SPEED_M_S
 from flipper_control.model.stroke import predict_swim
-from flipper_control.nodes.common import ConfigurationError, describe, run_node
+from flipper_control.nodes.common import (
+    ConfigurationError,
+    describe,
+    read_parameters,
+    run_node,
+)
 from flipper_control.nodes.conversions import gait_from_msg, gait_to_msg, side_to_msg
 from flipper_control.phases import Phase
 from flipper_control.yaml_file import config_dir
@@ -39,6 +45,18 @@ from flipper_interfaces_msgs.srv import SetGait
 
 PREDICTION_STROKES = 3
 SWIM_RESULT_KEPT_S = 60
+
+
+@dataclass(frozen=True)
+class GaitParameters:
+    """The node's parameters as declared (names and meanings in the descriptors)."""
+
+    rate: float
+    state_rate: float
+    presets_file: str
+    calibration_file: str
+    geometry_file: str
+    default_preset: str
 
 
 class GaitPhase(Node):
@@ -57,10 +75,11 @@ class GaitPhase(Node):
                                                              'config/flipper_geometry.yaml', True))
         self.declare_parameter('default_preset', 'forward_85', describe(
             'preset used by flipper/start and cmd_vel before any set_gait'))
+        self.params = read_parameters(self, GaitParameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._load_config()
         self.machine = GaitMachine()
-        self.requested = self._limited(self.presets[self.get_parameter('default_preset').value])
+        self.requested = self._limited(self.presets[self.params.default_preset])
         self.water_speed = 0.0
         self.water_note = ''
         self.active_goal = None
@@ -82,21 +101,20 @@ class GaitPhase(Node):
         ActionServer(self, Swim, 'flipper/swim', execute_callback=self._execute_swim,
                      goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
                      result_timeout=SWIM_RESULT_KEPT_S)
-        self.create_timer(1.0 / self.get_parameter('rate').value, self._tick)
-        self.create_timer(1.0 / self.get_parameter('state_rate').value, self._publish_state)
+        self.create_timer(1.0 / self.params.rate, self._tick)
+        self.create_timer(1.0 / self.params.state_rate, self._publish_state)
         self._last_output = None
 
     def _load_config(self) -> None:
-        get = self.get_parameter
         try:
-            self.presets = load_presets(get('presets_file').value)
-            calibration = load_calibration(get('calibration_file').value)
-            self.geometry = load_geometry(get('geometry_file').value or None)
+            self.presets = load_presets(self.params.presets_file)
+            calibration = load_calibration(self.params.calibration_file)
+            self.geometry = load_geometry(self.params.geometry_file or None)
         except (GaitError, CalibrationError, ModelError) as error:
             raise ConfigurationError(str(error)) from error
-        if get('default_preset').value not in self.presets:
-            raise ConfigurationError(f'default_preset {get("default_preset").value!r} is not in '
-                                     f'{get("presets_file").value}')
+        if self.params.default_preset not in self.presets:
+            raise ConfigurationError(f'default_preset {self.params.default_preset!r} is not in '
+                                     f'{self.params.presets_file}')
         swings = [calibration.joints[n] for n in ('left_swing', 'right_swing')]
         self.limits = GaitLimits(
             max_swing_velocity=min(j.max_velocity_rad_s for j in swings),
@@ -108,6 +126,8 @@ class GaitPhase(Node):
                 known = ', '.join(sorted(self.presets))
                 return SetParametersResult(successful=False, reason=(
                     f'unknown preset {parameter.value!r}; known: {known}'))
+        changed = {p.name: p.value for p in parameters if p.name == 'default_preset'}
+        self.params = replace(self.params, **changed)
         return SetParametersResult(successful=True)
 
     def now(self) -> float:

@@ -1,5 +1,6 @@
 """mock_hardware: a Maestro emulator on a pseudo-terminal, standing in for the servos."""
 
+from dataclasses import dataclass
 import math
 import sys
 import threading
@@ -22,6 +23,7 @@ from flipper_control.nodes.common import (
     ConfigurationError,
     describe,
     port_or_mock_link,
+    read_parameters,
     run_node,
 )
 from flipper_control.yaml_file import config_dir
@@ -32,6 +34,22 @@ FAULTS = ('drop_link', *DEVICE_FAULTS, 'clear')   # drop_link and clear act on t
 # reply through the CDC-ACM driver; we take 2 ms, at least as slow (docs/hardware.md).
 MINI_MAESTRO_USB_REPLY_S = 0.002
 MAX_FAULT_DURATION_S = 3600.0
+
+
+@dataclass(frozen=True)
+class MockParameters:
+    """The node's parameters as declared (names and meanings in the descriptors)."""
+
+    link_path: str
+    calibration_file: str
+    channel_count: int
+    serial_timeout_s: float
+    crc: bool
+    device_number: int
+    publish_rate: float
+    reply_latency_s: float
+    servo_time_constant_s: float
+    servo_load: bool
 
 
 class MockHardware(Node):
@@ -60,29 +78,29 @@ class MockHardware(Node):
             float_range=(0.001, 1.0)))
         self.declare_parameter('servo_load', False, describe(
             'slow spread servos by the membrane torque of the model (stall above rated)', True))
-        get = self.get_parameter
+        self.params = read_parameters(self, MockParameters)
         try:
-            self.calibration = load_calibration(get('calibration_file').value)
-            geometry = load_geometry() if get('servo_load').value else None
+            self.calibration = load_calibration(self.params.calibration_file)
+            geometry = load_geometry() if self.params.servo_load else None
         except (CalibrationError, ModelError) as error:
             raise ConfigurationError(str(error)) from error
-        self.device = MockMaestro(channel_count=get('channel_count').value, crc=get('crc').value,
-                                  device_number=get('device_number').value,
-                                  serial_timeout_s=get('serial_timeout_s').value,
-                                  reply_latency_s=get('reply_latency_s').value)
+        self.device = MockMaestro(channel_count=self.params.channel_count, crc=self.params.crc,
+                                  device_number=self.params.device_number,
+                                  serial_timeout_s=self.params.serial_timeout_s,
+                                  reply_latency_s=self.params.reply_latency_s)
         joints = self.joints = [self.calibration.joints[name] for name in JOINTS]
         self._spread_joints = np.array(['spread' in name for name in JOINTS])
         self.servos = ServoBank(
             [j.max_velocity_rad_s for j in joints], [j.neutral_rad for j in joints],
-            get('servo_time_constant_s').value,
+            self.params.servo_time_constant_s,
             geometry.rated_torque_nm if geometry else float('inf'))
         self._torque_table = ModelTable(geometry, samples=257) if geometry else None
         self._last_step: float | None = None
         self.lock = threading.Lock()
-        self.port = PtyPort(port_or_mock_link(self, get('link_path').value))
+        self.port = PtyPort(port_or_mock_link(self, self.params.link_path))
         self._open_port()
         self.joint_pub = self.create_publisher(JointState, 'mock/joint_states', 10)
-        self.create_timer(1.0 / get('publish_rate').value, self._publish)
+        self.create_timer(1.0 / self.params.publish_rate, self._publish)
         self.create_service(InjectFault, 'mock_hardware/inject_fault', self._inject_fault)
         self._reopen_timer = None
         self.server = MockServer(self.device, self.port, self.lock)

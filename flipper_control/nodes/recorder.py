@@ -1,5 +1,6 @@
 """recorder: record topics (a list, or all it discovers) into an MCAP bag rosbag2 can read."""
 
+from dataclasses import dataclass
 import sys
 import time
 
@@ -10,7 +11,12 @@ from flipper_control.bag.errors import BagError
 from flipper_control.bag.reader import message_class
 from flipper_control.bag.recording import is_hidden, offered_qos, TopicCounter
 from flipper_control.bag.writer import BagWriter
-from flipper_control.nodes.common import ConfigurationError, describe, run_node
+from flipper_control.nodes.common import (
+    ConfigurationError,
+    describe,
+    read_parameters,
+    run_node,
+)
 
 QUEUE_DEPTH = 1000
 
@@ -24,6 +30,20 @@ def qos_for(publishers) -> QoSProfile:
         p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers)
         else DurabilityPolicy.VOLATILE)
     return QoSProfile(depth=QUEUE_DEPTH, reliability=reliability, durability=durability)
+
+
+@dataclass(frozen=True)
+class RecorderParameters:
+    """The node's parameters as declared (names and meanings in the descriptors)."""
+
+    topics: list[str]
+    output: str
+    compression: str
+    split_size_mb: float
+    split_duration_s: float
+    flush_interval_s: float
+    include_hidden_topics: bool
+    discovery_period_s: float
 
 
 class Recorder(Node):
@@ -46,24 +66,24 @@ class Recorder(Node):
             '`ros2 bag record --include-hidden-topics`', True))
         self.declare_parameter('discovery_period_s', 1.0, describe(
             'how often to look for new topics', True, float_range=(0.1, 60.0)))
-        get = self.get_parameter
-        wanted = [t for t in get('topics').value if t]
+        self.params = read_parameters(self, RecorderParameters)
+        wanted = [t for t in self.params.topics if t]
         self.wanted = {t if t.startswith('/') else '/' + t for t in wanted} or None
-        self.include_hidden = get('include_hidden_topics').value
-        output = get('output').value or time.strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
+        self.include_hidden = self.params.include_hidden_topics
+        output = self.params.output or time.strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
         try:
-            self.writer = BagWriter(output, get('compression').value,
-                                    flush_interval_s=get('flush_interval_s').value,
-                                    split_size_bytes=int(get('split_size_mb').value * 1e6),
-                                    split_duration_s=get('split_duration_s').value)
+            self.writer = BagWriter(output, self.params.compression,
+                                    flush_interval_s=self.params.flush_interval_s,
+                                    split_size_bytes=int(self.params.split_size_mb * 1e6),
+                                    split_duration_s=self.params.split_duration_s)
         except BagError as error:
             raise ConfigurationError(str(error)) from error
         self.counters: dict[str, TopicCounter] = {}
         self.skipped: set[str] = set()
         self.subscriptions_by_topic = {}
         self.get_logger().info(f'recording to {self.writer.folder.resolve()}')
-        self.create_timer(get('discovery_period_s').value, self._discover)
-        self.create_timer(get('flush_interval_s').value, self.writer.flush)
+        self.create_timer(self.params.discovery_period_s, self._discover)
+        self.create_timer(self.params.flush_interval_s, self.writer.flush)
         self._discover()
 
     def _discover(self) -> None:

@@ -1,5 +1,6 @@
 """replay: publish a bag's messages on their topics at the recorded timing (+ /clock)."""
 
+from dataclasses import dataclass
 import sys
 import threading
 
@@ -11,9 +12,29 @@ from flipper_control.bag.errors import BagError
 from flipper_control.bag.playback import play
 from flipper_control.bag.qos import playback_policies
 from flipper_control.bag.reader import BagReader, message_class
-from flipper_control.nodes.common import ConfigurationError, describe, run_node
+from flipper_control.nodes.common import (
+    ConfigurationError,
+    describe,
+    read_parameters,
+    run_node,
+)
 
 QUEUE_DEPTH = 100
+
+
+@dataclass(frozen=True)
+class ReplayParameters:
+    """The node's parameters as declared (names and meanings in the descriptors)."""
+
+    bag: str
+    rate: float
+    start_offset_s: float
+    duration_s: float
+    loop: bool
+    topics: list[str]
+    remap: list[str]
+    clock: bool
+    delay_s: float
 
 
 class Replay(Node):
@@ -34,24 +55,24 @@ class Replay(Node):
         self.declare_parameter('delay_s', 1.0, describe(
             'wait this long after creating the publishers, so subscribers can match',
             True, float_range=(0.0, 60.0)))
-        get = self.get_parameter
+        self.params = read_parameters(self, ReplayParameters)
         try:
-            self.reader = BagReader(get('bag').value)
+            self.reader = BagReader(self.params.bag)
             first = next(self.reader.messages(), None)
         except BagError as error:
             raise ConfigurationError(str(error)) from error
         if first is None:
-            raise ConfigurationError(f'{get("bag").value}: the bag holds no messages')
-        self.remap = self._remappings(get('remap').value)
-        topics = {t if t.startswith('/') else '/' + t for t in get('topics').value if t}
+            raise ConfigurationError(f'{self.params.bag}: the bag holds no messages')
+        self.remap = self._remappings(self.params.remap)
+        topics = {t if t.startswith('/') else '/' + t for t in self.params.topics if t}
         self.topics = topics or None
-        self.start_ns = first.log_time_ns + int(get('start_offset_s').value * 1e9)
-        duration = get('duration_s').value
+        self.start_ns = first.log_time_ns + int(self.params.start_offset_s * 1e9)
+        duration = self.params.duration_s
         self.end_ns = self.start_ns + int(duration * 1e9) if duration > 0 else None
         self.publishers_by_topic = {}
         self.skipped: dict[str, int] = {}
         self.published = 0
-        self.clock_pub = self.create_publisher(Clock, '/clock', 10) if get('clock').value else None
+        self.clock_pub = self.create_publisher(Clock, '/clock', 10) if self.params.clock else None
         qos = self.reader.offered_qos()
         for topic, type_name in self.reader.topics().items():
             if self.topics is None or topic in self.topics:
@@ -88,9 +109,9 @@ class Replay(Node):
 
     def _play(self) -> None:
         try:
-            self._stop.wait(self.get_parameter('delay_s').value)   # discovery
-            rate = self.get_parameter('rate').value
-            loop = self.get_parameter('loop').value
+            self._stop.wait(self.params.delay_s)   # discovery
+            rate = self.params.rate
+            loop = self.params.loop
             while not self._stop.is_set():
                 self._play_once(rate)
                 if not loop:

@@ -5,7 +5,7 @@ thread); this file wires ROS to them. Callbacks only hand data to the core and w
 I/O thread, so no callback waits for the device.
 """
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 import sys
 import threading
 import time
@@ -37,6 +37,7 @@ from flipper_control.nodes.common import (
     declare_executor,
     describe,
     port_or_mock_link,
+    read_parameters,
     run_node,
 )
 from flipper_control.yaml_file import config_dir
@@ -52,12 +53,34 @@ KNOWN_PHASES = frozenset(value for name, value in vars(FlipperCommand).items()
 RUNTIME_FLOATS = ('command_timeout_s', 'estop_lock_timeout_s')
 
 
+@dataclass(frozen=True)
+class DriverParameters:
+    """The node's parameters as declared (names and meanings in the descriptors)."""
+
+    port: str
+    baud: int
+    calibration_file: str
+    device_number: int
+    crc: bool
+    multiple_targets: bool
+    command_timeout_s: float
+    feedback_rate: float
+    reply_timeout_s: float
+    maestro_serial_timeout_s: float
+    estop_lock_timeout_s: float
+    command_max_age_s: float
+    park_s: float
+    realtime_priority: int
+    autostart: bool
+
+
 class ServoDriver(LifecycleNode):
     def __init__(self) -> None:
         super().__init__('servo_driver')
         self._declare_parameters()
         declare_executor(self)
-        self.port = port_or_mock_link(self, self.get_parameter('port').value)
+        self.params = read_parameters(self, DriverParameters)
+        self.port = port_or_mock_link(self, self.params.port)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.core: DriverCore | None = None
         self.io: DriverIO | None = None
@@ -72,8 +95,8 @@ class ServoDriver(LifecycleNode):
         self.configure_failure = ''
         # Twice a second: bringup takes diagnostics as the driver's heartbeat (1 s to stall).
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._diagnostics, clock=self.steady)
-        self._apply_realtime(self.get_parameter('realtime_priority').value)
-        if self.get_parameter('autostart').value:
+        self._apply_realtime(self.params.realtime_priority)
+        if self.params.autostart:
             self._autostart_timer = self.create_timer(0.01, self._autostart_once,
                                                       clock=self.steady)
 
@@ -143,29 +166,27 @@ class ServoDriver(LifecycleNode):
                     isinstance(parameter.value, float) and parameter.value > 0):
                 return SetParametersResult(successful=False,
                                            reason=f'{parameter.name} must be a float > 0 s')
-        for parameter in parameters:
-            if parameter.name in RUNTIME_FLOATS and self.core is not None:
-                with self.lock:
-                    self.core.config = replace(self.core.config,
-                                               **{parameter.name: parameter.value})
+        changed = {p.name: p.value for p in parameters if p.name in RUNTIME_FLOATS}
+        self.params = replace(self.params, **changed)
+        if self.core is not None:
+            with self.lock:
+                self.core.config = replace(self.core.config, **changed)
         return SetParametersResult(successful=True)
 
     def _config(self) -> DriverConfig:
-        get = self.get_parameter
-        device = get('device_number').value
+        device = self.params.device_number
         return DriverConfig(
-            command_timeout_s=get('command_timeout_s').value,
-            estop_lock_timeout_s=get('estop_lock_timeout_s').value, park_s=get('park_s').value,
-            command_max_age_s=get('command_max_age_s').value,
-            device=None if device < 0 else device, crc=get('crc').value,
-            multiple_targets=get('multiple_targets').value)
+            command_timeout_s=self.params.command_timeout_s,
+            estop_lock_timeout_s=self.params.estop_lock_timeout_s, park_s=self.params.park_s,
+            command_max_age_s=self.params.command_max_age_s,
+            device=None if device < 0 else device, crc=self.params.crc,
+            multiple_targets=self.params.multiple_targets)
 
     # Lifecycle transitions (ros2_control's hardware pattern).
     def on_configure(self, state: State) -> TransitionCallbackReturn:
-        get = self.get_parameter
-        link = SerialLink(self.port, get('baud').value)
+        link = SerialLink(self.port, self.params.baud)
         try:
-            calibration = load_calibration(get('calibration_file').value)
+            calibration = load_calibration(self.params.calibration_file)
             link.open()
         except (CalibrationError, MaestroError) as error:
             self.configure_failure = str(error)
@@ -175,16 +196,16 @@ class ServoDriver(LifecycleNode):
         self._check_serial_timeout()
         self.core = DriverCore(calibration, self._config())
         self.core.connected_at(time.monotonic())
-        self.io = DriverIO(self.core, link, self.lock, 1.0 / get('feedback_rate').value,
-                           get('reply_timeout_s').value, self._publish_joints, self._log)
+        self.io = DriverIO(self.core, link, self.lock, 1.0 / self.params.feedback_rate,
+                           self.params.reply_timeout_s, self._publish_joints, self._log)
         self.io.start()
         self.get_logger().info(f'configured on {link.port}')
         return TransitionCallbackReturn.SUCCESS
 
     def _check_serial_timeout(self) -> None:
         """Feedback exchanges keep the Maestro's own timeout from firing: say if too rare."""
-        timeout = self.get_parameter('maestro_serial_timeout_s').value
-        period = 1.0 / self.get_parameter('feedback_rate').value
+        timeout = self.params.maestro_serial_timeout_s
+        period = 1.0 / self.params.feedback_rate
         if timeout and period > timeout / 2:
             self.get_logger().warn(
                 f'feedback every {period:g} s is too rare for the Maestro serial timeout of '
@@ -330,12 +351,18 @@ class ServoDriver(LifecycleNode):
             pass     # the context shut down between the check and the publish
 
     def _log(self, level: str, text: str) -> None:
-        """Log for the I/O thread (rclpy fixes one severity per call site, hence three)."""
+        """Log for the I/O thread (rclpy fixes one severity per call site, hence four).
+
+        'event' is a safety state change (e-stop, watchdog): rare, so never throttled, which
+        a shared throttled call site would do to the second event within LOG_THROTTLE_S.
+        """
         logger = self.get_logger()
         if level == 'error':
             logger.error(text, throttle_duration_sec=LOG_THROTTLE_S)
         elif level == 'warn':
             logger.warn(text, throttle_duration_sec=LOG_THROTTLE_S)
+        elif level == 'event':
+            logger.warn(text)
         else:
             logger.info(text)
 
@@ -360,9 +387,9 @@ class ServoDriver(LifecycleNode):
             errors, core.maestro_errors = core.maestro_errors, 0
             latencies = np.array(core.latencies_ms)
             values = {'connected': core.connected, 'active': core.active,
-                      'maestro_serial_timeout_s': self.get_parameter(
-                          'maestro_serial_timeout_s').value,
-                      'estop': core.estopped, 'state': core.state.value,
+                      'maestro_serial_timeout_s': self.params.maestro_serial_timeout_s,
+                      'estop': core.estopped, 'estop_reason': core.estop_reason or 'none',
+                      'estop_lock': core.lock_state(time.monotonic()), 'state': core.state.value,
                       'reconnects': self.io.link.reconnects,
                       'maestro_errors': ','.join(error_names(errors)) or 'none',
                       **vars(core.counters)}
