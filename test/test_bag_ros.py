@@ -95,7 +95,8 @@ def test_record_the_mock_swim_and_replay_it_onto_a_fresh_driver(ros_node, tmp_pa
             spin_until(ros_node, lambda: seen and driver.get('active') == 'True', 30.0,
                        'the fresh mock and the driver active')
             replay = NodeProcess([executable('replay'), '--ros-args', '-p', f'bag:={bag}', '-p',
-                                  'topics:=[/flipper/command]'])
+                                  'topics:=[/flipper/command]', '-p',
+                                  'delay_s:=3.0'])   # the driver matches it, under load too
             spin_until(ros_node, lambda: replay.process.poll() is not None, 60.0, 'replay end')
             assert replay.process.returncode == 0, replay.output()
             assert f'{len(recorded)} messages published' in replay.output()
