@@ -446,6 +446,7 @@ def ros_surfaces(rig: Rig, cases: int) -> dict[str, Callable[[], Outcome]]:
     set_gait = node.create_client(SetGait, 'flipper/set_gait')
     inject = node.create_client(InjectFault, 'mock_hardware/inject_fault')
     swim = ActionClient(node, Swim, 'flipper/swim')
+    rig.wait(swim.server_is_ready, 30.0)   # a goal sent before the match can be lost in DDS
     uint32 = st.integers(0, 2**32 - 1)
     sides = st.builds(FlipperSide, spread_angle=floats, swing_angle=floats,
                       swing_velocity=floats)

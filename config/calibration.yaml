@@ -4,7 +4,7 @@
 # speed / acceleration: Maestro units, (0.25 us)/(10 ms) and (0.25 us)/(10 ms)/(80 ms); 0 = unlimited.
 # max_velocity_rad_s: what the servo really turns (the gait clips to it).
 joints:
-  left_spread:
+  left_spread_servo:
     channel: 0
     pulse_min_us: 1000.0
     pulse_max_us: 2000.0
@@ -26,7 +26,7 @@ joints:
     speed: 0
     acceleration: 0
     max_velocity_rad_s: 5.5
-  right_spread:
+  right_spread_servo:
     channel: 2
     pulse_min_us: 1000.0
     pulse_max_us: 2000.0

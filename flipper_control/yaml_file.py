@@ -40,7 +40,7 @@ def validator(schema: str) -> Draft202012Validator:
 
 
 def field_path(parts) -> str:
-    """joints.left_spread.speed from a jsonschema path; 'top level' for the document."""
+    """joints.left_spread_servo.speed from a jsonschema path; 'top level' for the document."""
     return '.'.join(str(part) for part in parts) or 'top level'
 
 

@@ -86,7 +86,7 @@ def test_record_the_mock_swim_and_replay_it_onto_a_fresh_driver(ros_node, tmp_pa
     seen: list[tuple[float, float]] = []
     driver = DriverDiagnostics(ros_node)
     ros_node.create_subscription(JointState, 'mock/joint_states', lambda m: seen.append(
-        (time.monotonic(), dict(zip(m.name, m.position)).get('left_spread', math.nan))), 100)
+        (time.monotonic(), dict(zip(m.name, m.position)).get('left_spread_servo', math.nan))), 100)
     with NodeProcess([executable('mock_hardware'), '--ros-args', '-p', f'link_path:={link}']):
         wait_for_path(link)
         with NodeProcess([executable('servo_driver'), '--ros-args', '-p', f'port:={link}', '-p',
@@ -311,7 +311,7 @@ def test_a_bag_written_by_rosbags_is_shown_and_replayed_onto_the_mock(ros_node, 
     link = tmp_path / 'm'
     seen: list[tuple[float, float]] = []
     ros_node.create_subscription(JointState, 'joint_states', lambda m: seen.append(
-        (time.monotonic(), dict(zip(m.name, m.position))['left_spread'])), 100)
+        (time.monotonic(), dict(zip(m.name, m.position))['left_spread_servo'])), 100)
     with NodeProcess([executable('mock_hardware'), '--ros-args', '-p', f'link_path:={link}']):
         wait_for_path(link)
         with NodeProcess([executable('servo_driver'), '--ros-args', '-p', f'port:={link}', '-p',

@@ -27,7 +27,7 @@ def test_bringup_exits_cleanly_on_sigint_with_servos_parked(ros_node, tmp_path):
                                        right_spread=2.0, swing_amplitude=0.3,
                                        push_velocity=1.0, recover_velocity=1.0)).success
         spin_until(ros_node, lambda: swimmer.mock and abs(
-            swimmer.mock[-1][1]['left_spread'] - 1.0) < 0.02, 10.0, 'the held pose')
+            swimmer.mock[-1][1]['left_spread_servo'] - 1.0) < 0.02, 10.0, 'the held pose')
         started = time.monotonic()
         process.process.send_signal(signal.SIGINT)
         code = process.process.wait(5.0)
@@ -37,7 +37,7 @@ def test_bringup_exits_cleanly_on_sigint_with_servos_parked(ros_node, tmp_path):
         process.stop()
     assert code == 0, process.output()
     assert elapsed < 2.0
-    powered = [p for _, p in swimmer.mock if not math.isnan(p['left_spread'])]
+    powered = [p for _, p in swimmer.mock if not math.isnan(p['left_spread_servo'])]
     assert all(abs(powered[-1][name]) < 0.02 for name in powered[-1]), f'not parked: {powered[-1]}'
     last = swimmer.mock[-1][1]
     assert all(math.isnan(last[name]) for name in last), f'pulses still on: {last}'

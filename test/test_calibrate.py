@@ -8,7 +8,7 @@ import subprocess
 import time
 
 import pytest
-from ros_helpers import mock_on_pty
+from ros_helpers import mock_on_pty, wait_for
 
 from flipper_control.hardware.calibration import load_calibration
 from flipper_control.hardware.mock_device import MockMaestro
@@ -113,7 +113,7 @@ def test_a_calibration_is_marked_fitted_saved_and_checked_on_the_mock(device, tm
     finally:
         assert terminal.close() == 0
     assert output.with_name('calibration.yaml.bak').exists()
-    left = load_calibration(output).joints['left_spread']      # loads and validates
+    left = load_calibration(output).joints['left_spread_servo']      # loads and validates
     assert left.pulse_min_us == pytest.approx(1000, abs=25)
     assert left.pulse_max_us == pytest.approx(2000, abs=25) and left.direction == 1
     assert 4000 in _targets(device[0], 0) and 8000 in _targets(device[0], 0)   # the marks
@@ -123,7 +123,7 @@ def test_a_calibration_is_marked_fitted_saved_and_checked_on_the_mock(device, tm
                             '--check-hold-s', '0.2'], capture_output=True, text=True,
                            timeout=60)
     assert check.returncode == 0, check.stderr
-    assert 'left_spread: 4 points over 0.0..90.0 deg' in check.stdout
+    assert 'left_spread_servo: 4 points over 0.0..90.0 deg' in check.stdout
     swept = _targets(device[0], 0)   # the check drove the mock to both calibrated ends
     assert left.to_target(0.0) in swept and left.to_target(left.angle_max_rad) in swept
 
@@ -143,23 +143,15 @@ def test_the_estop_key_stops_pulses_at_once(device, tmp_path):
     try:
         terminal.expect('status: ')
         terminal.type('K', 'pulse 1100.0 us')
-        deadline = time.monotonic() + 5
-        while device[0].channels[0].target != 4400:
-            assert time.monotonic() < deadline, 'the jog never reached the mock'
-            time.sleep(0.01)
-        pressed = time.monotonic()
+        wait_for(lambda: device[0].channels[0].target == 4400, 5.0, 'the jog at the mock')
         terminal.type(' ', 'E-STOP')
-        while any(channel.target for channel in device[0].channels[:4]):
-            assert time.monotonic() - pressed < 0.5, 'pulses still on after the e-stop key'
-            time.sleep(0.005)
+        wait_for(lambda: not any(channel.target for channel in device[0].channels[:4]), 0.5,
+                 'pulses off after the e-stop key')
         terminal.type('j', 'E-STOP latched: r resets it')   # no jog while latched
         assert device[0].channels[0].target == 0
         terminal.type('r', 'e-stop reset: holding 1100.0 us again')
         terminal.type('j')   # -10 us
-        deadline = time.monotonic() + 5
-        while device[0].channels[0].target != 4360:
-            assert time.monotonic() < deadline, 'no jog after the reset'
-            time.sleep(0.01)
+        wait_for(lambda: device[0].channels[0].target == 4360, 5.0, 'a jog after the reset')
     finally:
         assert terminal.close() == 0
 

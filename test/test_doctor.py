@@ -81,4 +81,5 @@ def test_a_bad_calibration_fails_with_the_field(device, tmp_path):
     calibration.write_text('joints: {}\n')
     result = _doctor('--port', str(device[1]), '--calibration', str(calibration))
     assert result.returncode == 1
-    assert f"FAIL calibration: {calibration}: joints: 'left_spread' is a required" in result.stdout
+    assert (f"FAIL calibration: {calibration}: joints: 'left_spread_servo' is a required"
+            in result.stdout)

@@ -53,7 +53,7 @@ def test_a_command_becomes_one_frame_with_the_servo_angle_of_the_spread():
     outcome, clamped = core.command((math.pi / 2, 0.2, math.pi, -0.2), 0.1)
     assert outcome == CommandOutcome.ACCEPTED and clamped == []
     sent = targets_of(core.output(0.1))
-    left, right = CALIBRATION.joints['left_spread'], CALIBRATION.joints['right_spread']
+    left, right = CALIBRATION.joints['left_spread_servo'], CALIBRATION.joints['right_spread_servo']
     assert sent[0] == left.to_target(math.pi / 4)      # spread pi/2 = servo pi/4
     assert sent[2] == right.to_target(math.pi / 2)
     assert core.output(0.11) == b'', 'an unchanged target must not be written again'
@@ -98,7 +98,8 @@ def test_estop_stops_pulses_and_latches_until_reset():
     assert core.reset_estop(0.03)[0]
     assert core.output(0.03) == b'', 'a reset alone must not start pulses'
     core.command((1.0, 0.0, 1.0, 0.0), 0.04)
-    assert targets_of(core.output(0.04))[0] == CALIBRATION.joints['left_spread'].to_target(0.5)
+    left = CALIBRATION.joints['left_spread_servo']
+    assert targets_of(core.output(0.04))[0] == left.to_target(0.5)
     assert core.counters.estops == 1
 
 
@@ -161,7 +162,7 @@ def test_feedback_replies_are_validated_and_decoded():
     reply = b''.join(r for _, r in device.feed(query, 0.01))
     assert len(reply) == length
     angles = core.feedback_reply(reply, 0.01)
-    assert angles['left_spread'] == pytest.approx(0.5, abs=1e-3)
+    assert angles['left_spread_servo'] == pytest.approx(0.5, abs=1e-3)
     assert angles['right_swing'] == pytest.approx(0.3, abs=1e-3)
     assert core.health(0.01)[0] == Health.OK
     garbage = (9000).to_bytes(2, 'little') * 4 + b'\x00\x00'

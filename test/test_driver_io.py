@@ -102,7 +102,7 @@ def test_feedback_reads_every_joint_in_one_exchange_with_a_slow_device(make_benc
     assert abs(bench.feedback[-1][1]['left_swing'] - 0.3) < 0.01
     # 50 Hz of one exchange each: about 10 exchanges in 0.2 s, not 40 single round trips
     start = len(bench.feedback)
-    time.sleep(0.5)
+    time.sleep(0.5)   # a measurement window: feedback exchanges counted over 0.5 s
     assert 15 <= len(bench.feedback) - start <= 30
     assert bench.core.counters.reply_timeouts == 0 and bench.core.counters.invalid_replies == 0
 
@@ -136,7 +136,7 @@ def test_watchdog_fires_on_time_with_a_silent_device(make_bench):
 def test_estop_reaches_the_device_at_once(make_bench):
     bench = make_bench(reply_latency_s=0.002)
     bench.command(0.4)
-    time.sleep(0.05)
+    bench.wait(lambda: bench.frames(Command.SET_MULTIPLE_TARGETS), 1.0, 'the command sent')
     start = time.monotonic()
     with bench.lock:
         bench.core.estop('test')

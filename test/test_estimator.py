@@ -57,9 +57,9 @@ def test_commanded_spreads_and_swing_rates_give_the_models_estimate(estimator):
 def test_measured_servo_angles_and_swing_rate_from_two_readings(estimator):
     node, received, _ = estimator
     publisher = node.create_publisher(JointState, 'joint_states', 10)
-    readings = [(0.0, {'left_spread': 0.5, 'right_spread': 1.0, 'left_swing': 0.1,
+    readings = [(0.0, {'left_spread_servo': 0.5, 'right_spread_servo': 1.0, 'left_swing': 0.1,
                        'right_swing': -0.1}),
-                (0.1, {'left_spread': 0.5, 'right_spread': 1.0, 'left_swing': 0.4,
+                (0.1, {'left_spread_servo': 0.5, 'right_spread_servo': 1.0, 'left_swing': 0.4,
                        'right_swing': -0.2})]
 
     def measured() -> list[FlipperEstimate]:

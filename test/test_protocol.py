@@ -112,7 +112,7 @@ def test_frames_are_timestamped_on_receipt():
 
 def test_calibration_maps_angles_to_pulses_both_directions():
     calibration = load_calibration('config/calibration.yaml')
-    left, right = calibration.joints['left_spread'], calibration.joints['right_spread']
+    left, right = calibration.joints['left_spread_servo'], calibration.joints['right_spread_servo']
     assert left.to_target(0.0) == 4000 and left.to_target(1.5707963267948966) == 8000
     assert right.to_target(0.0) == 8000
     assert right.to_angle(right.to_target(0.7)) == pytest.approx(0.7, abs=1e-3)
@@ -121,21 +121,23 @@ def test_calibration_maps_angles_to_pulses_both_directions():
 
 
 @pytest.mark.parametrize(('edit', 'message'), [
-    (('channel: 1\n', 'channel: 0\n'), 'left_swing: channel 0 is already used by left_spread'),
+    (('channel: 1\n', 'channel: 0\n'),
+     'left_swing: channel 0 is already used by left_spread_servo'),
     (('pulse_min_us: 1000.0', 'pulse_min_us: 2100.0'), 'pulse_min_us must be < pulse_max_us'),
     (('pulse_max_us: 2000.0', 'pulse_max_us: 2600.0'),
-     'joints.left_spread.pulse_max_us: 2600.0 is greater than the maximum of 2500'),
+     'joints.left_spread_servo.pulse_max_us: 2600.0 is greater than the maximum of 2500'),
     (('angle_min_rad: -0.8', 'angle_min_rad: 0.9'), 'angle_min_rad must be < angle_max_rad'),
     (('angle_max_rad: 1.5707963267948966', 'angle_max_rad: 2.0'), 'within the servo travel'),
-    (('direction: 1\n', 'direction: 2\n'), r'joints.left_spread.direction: 2 is not one of'),
-    (('speed: 0\n', 'speed: .nan\n'), 'joints.left_spread.speed: must be a finite number'),
+    (('direction: 1\n', 'direction: 2\n'), r'joints.left_spread_servo.direction: 2 is not one of'),
+    (('speed: 0\n', 'speed: .nan\n'), 'joints.left_spread_servo.speed: must be a finite number'),
     (('speed: 0\n', 'speed: 99999\n'),
-     'joints.left_spread.speed: 99999 is greater than the maximum of 16383'),
+     'joints.left_spread_servo.speed: 99999 is greater than the maximum of 16383'),
     (('acceleration: 0\n', 'acceleration: 300\n'),
-     'joints.left_spread.acceleration: 300 is greater than the maximum of 255'),
+     'joints.left_spread_servo.acceleration: 300 is greater than the maximum of 255'),
     (('max_velocity_rad_s: 5.5', 'max_velocity_rad_s: 1.0e-12'),
-     'joints.left_spread.max_velocity_rad_s: 1e-12 is less than the minimum of 0.1'),
-    (('channel: 0\n', 'channel: zero\n'), "joints.left_spread.channel: 'zero' is not of type"),
+     'joints.left_spread_servo.max_velocity_rad_s: 1e-12 is less than the minimum of 0.1'),
+    (('channel: 0\n', 'channel: zero\n'),
+     "joints.left_spread_servo.channel: 'zero' is not of type"),
     (('    speed: 0\n', '    sped: 0\n'), 'joints.left_spread'),
 ])
 def test_bad_calibration_names_file_joint_and_field(tmp_path, edit, message):

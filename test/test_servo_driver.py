@@ -111,7 +111,7 @@ def rig(ros_node, tmp_path, request):
     ((), ('multiple_targets:=false',)),
 ], indirect=True, ids=['compact', 'crc', 'pololu_protocol', 'micro_maestro_set_target'])
 def test_command_reaches_the_mock_on_the_right_channels(rig):
-    rig.hold(1.0, 2.0, 0.3, lambda: rig.near(left_spread=0.5, right_spread=1.0,
+    rig.hold(1.0, 2.0, 0.3, lambda: rig.near(left_spread_servo=0.5, right_spread_servo=1.0,
                                              left_swing=0.3, right_swing=0.3), 10.0,
              'mock never reached the commanded pose')
 
@@ -122,7 +122,7 @@ def test_clamping_and_nan_rejection(rig):
     for _ in range(5):  # well inside the 0.25 s watchdog: the last good target must stay
         rig.command(float('nan'), 1.0, 0.0)
     rig.fresh_mock(3)   # 60 ms at the mock's 50 Hz
-    assert rig.near(left_spread=0.5, left_swing=0.8), 'a NaN command moved the servos'
+    assert rig.near(left_spread_servo=0.5, left_swing=0.8), 'a NaN command moved the servos'
     spin_until(rig.node, lambda: int(rig.diagnostics.get('rejected_commands', '0')) >= 5, 3.0,
                'five counted rejections')
     assert int(rig.diagnostics['clamps']) > 0
@@ -141,27 +141,28 @@ def test_watchdog_goes_to_the_safe_pose(rig, sim_time):
             type=ParameterType.PARAMETER_BOOL, bool_value=True))
         assert spin_until_future(rig.node, client.call_async(
             SetParameters.Request(parameters=[sim])), 5.0).results[0].successful
-    rig.hold(2.0, 2.0, 0.4, lambda: rig.near(left_spread=1.0, left_swing=0.4), 10.0, 'pose')
-    spin_until(rig.node, lambda: rig.near(left_spread=0.0, right_spread=0.0, left_swing=0.0),
+    rig.hold(2.0, 2.0, 0.4, lambda: rig.near(left_spread_servo=1.0, left_swing=0.4), 10.0, 'pose')
+    spin_until(rig.node, lambda: rig.near(left_spread_servo=0.0, right_spread_servo=0.0,
+                                          left_swing=0.0),
                5.0, 'the safe pose after the command timeout')
     spin_until(rig.node, lambda: int(rig.diagnostics.get('watchdog_trips', '0')) >= 1, 3.0,
                'a counted watchdog trip in diagnostics')
 
 
 def test_estop_latches_until_reset(rig):
-    rig.hold(2.0, 2.0, 0.0, lambda: rig.near(left_spread=1.0), 10.0, 'pose')
+    rig.hold(2.0, 2.0, 0.0, lambda: rig.near(left_spread_servo=1.0), 10.0, 'pose')
     estop = rig.node.create_client(Trigger, 'estop')
     reset = rig.node.create_client(Trigger, 'reset_estop')
     wait_for_service(estop)
     assert spin_until_future(rig.node, estop.call_async(Trigger.Request()), 5.0).success
-    rig.hold(1.0, 1.0, 0.0, lambda: math.isnan(rig.mock.get('left_spread', 0.0)), 5.0,
+    rig.hold(1.0, 1.0, 0.0, lambda: math.isnan(rig.mock.get('left_spread_servo', 0.0)), 5.0,
              'pulses did not stop on e-stop')
     assert spin_until_future(rig.node, reset.call_async(Trigger.Request()), 5.0).success
-    rig.hold(1.0, 1.0, 0.0, lambda: rig.near(left_spread=0.5), 5.0, 'no motion after reset')
+    rig.hold(1.0, 1.0, 0.0, lambda: rig.near(left_spread_servo=0.5), 5.0, 'no motion after reset')
 
 
 def test_link_drop_reconnects_and_resumes(rig):
-    rig.hold(1.0, 1.0, 0.0, lambda: rig.near(left_spread=0.5), 10.0, 'pose')
+    rig.hold(1.0, 1.0, 0.0, lambda: rig.near(left_spread_servo=0.5), 10.0, 'pose')
     inject = rig.node.create_client(InjectFault, 'mock_hardware/inject_fault')
     wait_for_service(inject)
     reply = spin_until_future(rig.node, inject.call_async(
@@ -170,7 +171,7 @@ def test_link_drop_reconnects_and_resumes(rig):
     rig.hold(1.2, 1.2, 0.0, lambda: rig.diagnostics.get('connected') == 'False', 5.0,
              'driver never reported the link down')
     rig.hold(1.2, 1.2, 0.0, lambda: int(rig.diagnostics.get('reconnects', '0')) >= 1
-             and rig.near(left_spread=0.6), 10.0, 'no reconnect and resume')
+             and rig.near(left_spread_servo=0.6), 10.0, 'no reconnect and resume')
     assert rig.driver_process.process.poll() is None
 
 
@@ -187,13 +188,14 @@ def _inject(rig, fault: str, duration: float = 0.0) -> InjectFault.Response:
 ])
 def test_a_garbage_or_silent_device_shows_in_diagnostics_and_commands_still_move(
         rig, fault, level, message):
-    rig.hold(1.0, 1.0, 0.0, lambda: rig.near(left_spread=0.5), 10.0, 'pose')
+    rig.hold(1.0, 1.0, 0.0, lambda: rig.near(left_spread_servo=0.5), 10.0, 'pose')
     spin_until(rig.node, lambda: rig.diagnostics.get('level') == DiagnosticStatus.OK[0], 5.0,
                'diagnostics OK on a healthy device')
     assert _inject(rig, fault).success
     rig.hold(1.4, 1.4, 0.0, lambda: rig.diagnostics.get('level') == level[0]
              and message in rig.diagnostics['message'], 5.0, f'{fault} reported')
-    rig.hold(1.6, 1.6, 0.0, lambda: rig.near(left_spread=0.8), 10.0, 'commands still move it')
+    rig.hold(1.6, 1.6, 0.0, lambda: rig.near(left_spread_servo=0.8), 10.0,
+             'commands still move it')
     if fault == 'garbage':
         assert int(rig.diagnostics['invalid_replies']) > 0
         assert all(abs(p['left_swing']) <= 0.8 + 1e-6 for _, p in rig.measured
@@ -207,7 +209,8 @@ def test_garbage_and_slow_answers_do_not_crash_the_driver(rig):
     for fault in ('garbage', 'slow', 'silent'):
         assert spin_until_future(rig.node, inject.call_async(
             InjectFault.Request(fault=fault, duration=0.0)), 5.0).success
-    rig.hold(1.0, 1.0, 0.0, lambda: rig.near(left_spread=0.5), 10.0, 'commands still move it')
+    rig.hold(1.0, 1.0, 0.0, lambda: rig.near(left_spread_servo=0.5), 10.0,
+             'commands still move it')
     unknown = spin_until_future(rig.node, inject.call_async(InjectFault.Request(fault='fire')),
                                 5.0)
     assert not unknown.success and 'unknown fault' in unknown.message
@@ -233,7 +236,7 @@ def test_configure_fails_cleanly_on_a_bad_calibration(tmp_path):
     with NodeProcess([executable('servo_driver'), '--ros-args', '-p', f'calibration_file:={bad}',
                       '-p', 'autostart:=true']) as driver:
         wait_for_output(driver, 'configure failed')
-        assert f"{bad}: joints: 'left_spread' is a required property" in driver.output()
+        assert f"{bad}: joints: 'left_spread_servo' is a required property" in driver.output()
 
 
 def test_bad_runtime_parameter_change_is_rejected_with_a_reason(rig):
@@ -256,19 +259,19 @@ def test_lifecycle_deactivate_parks_then_stops_pulses_and_cleanup_unconfigures(r
     from lifecycle_msgs.msg import State, Transition
     from lifecycle_msgs.srv import ChangeState, GetState
 
-    rig.hold(2.0, 2.0, 0.4, lambda: rig.near(left_spread=1.0), 10.0, 'pose')
+    rig.hold(2.0, 2.0, 0.4, lambda: rig.near(left_spread_servo=1.0), 10.0, 'pose')
     change = rig.node.create_client(ChangeState, 'servo_driver/change_state')
     get = rig.node.create_client(GetState, 'servo_driver/get_state')
     wait_for_service(change)
     for transition in (Transition.TRANSITION_DEACTIVATE, Transition.TRANSITION_CLEANUP):
         request = ChangeState.Request(transition=Transition(id=transition))
         assert spin_until_future(rig.node, change.call_async(request), 5.0).success
-    spin_until(rig.node, lambda: math.isnan(rig.mock.get('left_spread', 0.0)), 3.0,
+    spin_until(rig.node, lambda: math.isnan(rig.mock.get('left_spread_servo', 0.0)), 3.0,
                'pulses off after deactivate')
     state = spin_until_future(rig.node, get.call_async(GetState.Request()), 5.0)
     assert state.current_state.id == State.PRIMARY_STATE_UNCONFIGURED
     rig.fresh_mock(15, lambda: rig.command(1.0, 1.0) and None)   # 0.3 s of commands
-    assert math.isnan(rig.mock['left_spread']), 'an unconfigured driver moved the servos'
+    assert math.isnan(rig.mock['left_spread_servo']), 'an unconfigured driver moved the servos'
 
 
 def test_estop_lock_silence_engages_the_latch(rig):
@@ -277,8 +280,9 @@ def test_estop_lock_silence_engages_the_latch(rig):
     lock = rig.node.create_publisher(Bool, 'estop_lock', 10)
     # A live lock publisher: motion allowed.
     spin_until(rig.node, lambda: lock.publish(Bool(data=False)) or (
-        rig.command(1.0, 1.0) and rig.near(left_spread=0.5)), 5.0, 'motion with the lock live')
-    rig.hold(1.0, 1.0, 0.0, lambda: math.isnan(rig.mock.get('left_spread', 0.0)), 5.0,
+        rig.command(1.0, 1.0) and rig.near(left_spread_servo=0.5)), 5.0,
+        'motion with the lock live')
+    rig.hold(1.0, 1.0, 0.0, lambda: math.isnan(rig.mock.get('left_spread_servo', 0.0)), 5.0,
              'silence on estop_lock did not engage the e-stop')
     spin_until(rig.node, lambda: rig.diagnostics.get('estop') == 'True', 3.0, 'estop in diag')
 
@@ -289,18 +293,18 @@ SLOW_SPREAD = 20  # Maestro speed units: 20 x 0.25 us per 10 ms = 500 us/s
 @pytest.mark.parametrize('rig', [((), ('calibration_file:={tmp}/slow.yaml',))], indirect=True)
 def test_joint_states_follow_the_configured_servo_speed(rig):
     # 1000 us of pulse range for pi/2 rad at 500 us/s: pi/4 rad/s on the spread servo.
-    rig.hold(0.0, 0.0, 0.0, lambda: rig.near(left_spread=0.0), 10.0, 'closed pose')
+    rig.hold(0.0, 0.0, 0.0, lambda: rig.near(left_spread_servo=0.0), 10.0, 'closed pose')
     start = time.monotonic()
     rig.hold(3.14159, 0.0, 0.0, lambda: time.monotonic() - start > 1.0, 5.0, 'waiting')
     expected_rate = math.pi / 4
     # The ramp's slope, wherever it starts: a new DDS participant elsewhere on the host can
     # delay the first command by ~0.3 s (docs/benchmarks.md), which is not the servo speed.
-    ramp = [(t - start, p['left_spread']) for t, p in rig.measured
-            if t > start and 0.05 < p['left_spread'] < 1.5]
+    ramp = [(t - start, p['left_spread_servo']) for t, p in rig.measured
+            if t > start and 0.05 < p['left_spread_servo'] < 1.5]
     assert len(ramp) >= 5, f'no ramp in joint_states: {rig.measured[-5:]}'
     slope = np.polyfit(*zip(*ramp), 1)[0]
     assert slope == pytest.approx(expected_rate, rel=0.2), ramp
-    assert 0.3 < rig.mock['left_spread'] < 1.2   # still ramping, not at pi/2
+    assert 0.3 < rig.mock['left_spread_servo'] < 1.2   # still ramping, not at pi/2
 
 
 @pytest.fixture(autouse=True)
@@ -319,20 +323,21 @@ def test_unknown_executor_is_a_one_line_configuration_error():
 
 
 def test_sigint_parks_then_stops_pulses(rig):
-    rig.hold(2.0, 2.0, 0.4, lambda: rig.near(left_spread=1.0, left_swing=0.4), 10.0, 'pose')
+    rig.hold(2.0, 2.0, 0.4, lambda: rig.near(left_spread_servo=1.0, left_swing=0.4), 10.0, 'pose')
     positions = rig.mock_history
     rig.driver_process.process.send_signal(signal.SIGINT)   # spin meanwhile: keep every sample
     spin_until(rig.node, lambda: rig.driver_process.process.poll() is not None and positions
-               and math.isnan(positions[-1]['left_spread']), 5.0, 'exit with pulses off')
+               and math.isnan(positions[-1]['left_spread_servo']), 5.0, 'exit with pulses off')
     assert rig.driver_process.process.returncode == 0
-    parked = [p for p in positions if not math.isnan(p['left_spread'])]
-    assert parked and abs(parked[-1]['left_spread']) < 0.1, 'no park before the pulses stopped'
+    parked = [p for p in positions if not math.isnan(p['left_spread_servo'])]
+    assert parked and abs(parked[-1]['left_spread_servo']) < 0.1, \
+        'no park before the pulses stopped'
 
 
 @pytest.mark.parametrize('rig', [(('serial_timeout_s:=0.3',),
                                   ('maestro_serial_timeout_s:=0.3',))], indirect=True)
 def test_a_frozen_driver_is_caught_by_the_maestros_own_serial_timeout(rig):
-    rig.hold(2.0, 2.0, 0.4, lambda: rig.near(left_spread=1.0, left_swing=0.4), 10.0, 'pose')
+    rig.hold(2.0, 2.0, 0.4, lambda: rig.near(left_spread_servo=1.0, left_swing=0.4), 10.0, 'pose')
     rig.driver_process.process.send_signal(signal.SIGSTOP)   # the host stops talking
     frozen = time.monotonic()
     try:

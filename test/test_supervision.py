@@ -146,18 +146,18 @@ def test_sigkill_of_bringup_stops_every_node_and_the_driver_parks(ros_node, tmp_
         swimmer = Swimmer(ros_node).ready()
         assert swimmer.call(HELD).success
         spin_until(ros_node, lambda: swimmer.mock and abs(
-            swimmer.mock[-1][1]['left_spread'] - 1.0) < 0.02, 10.0, 'the held pose')
+            swimmer.mock[-1][1]['left_spread_servo'] - 1.0) < 0.02, 10.0, 'the held pose')
         children = _children(process.process.pid)
         assert len(children) == 3, children   # driver, gait, estimator (the mock is ours)
         process.process.kill()
         spin_until(ros_node, lambda: not any(_alive(pid) for pid in children), 10.0,
                    'every child of the killed bringup to exit')
-        spin_until(ros_node, lambda: math.isnan(swimmer.mock[-1][1]['left_spread']), 5.0,
+        spin_until(ros_node, lambda: math.isnan(swimmer.mock[-1][1]['left_spread_servo']), 5.0,
                    'pulses off at the mock')
     finally:
         process.stop()
         mock.stop()
-    powered = [p for _, p in swimmer.mock if not math.isnan(p['left_spread'])]
+    powered = [p for _, p in swimmer.mock if not math.isnan(p['left_spread_servo'])]
     assert all(abs(powered[-1][name]) < 0.02 for name in powered[-1]), f'not parked: {powered[-1]}'
 
 

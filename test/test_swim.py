@@ -17,6 +17,8 @@ from ros_helpers import (
 )
 from sensor_msgs.msg import JointState
 
+from flipper_control.hardware.calibration import JOINTS
+from flipper_control.model.kinematics import servo_of_spread
 from flipper_control.phases import SWIMMING
 from flipper_interfaces_msgs.action import Swim
 from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate, GaitParams, GaitState
@@ -25,6 +27,7 @@ from flipper_interfaces_msgs.srv import SetGait
 pytestmark = [pytest.mark.system, pytest.mark.timeout(120)]
 
 PUSH, GLIDE, RECOVER = SWIMMING
+LEFT, RIGHT = JOINTS[0], JOINTS[2]   # the spread servo joints
 SERVO_PUSH_S = 0.8 / 5.5          # forward presets' swing clipped to the 5.5 rad/s servo
 
 
@@ -120,13 +123,13 @@ def test_three_strokes_on_the_mock(swimmer):
     for (t0, phase), (t1, _) in zip(swimming, swimming[1:]):
         assert t1 - t0 == pytest.approx(durations[phase], abs=0.03), phase
     assert {f.stroke for f in feedback} >= {1, 2, 3}
-    spreads = [p['left_spread'] for _, p in swimmer.reported if not math.isnan(p['left_spread'])]
+    spreads = [p[LEFT] for _, p in swimmer.reported if not math.isnan(p[LEFT])]
     swings = [p['left_swing'] for _, p in swimmer.reported if not math.isnan(p['left_swing'])]
-    assert max(spreads) == pytest.approx(math.radians(85) / 2, abs=0.02)   # servo angle
+    assert max(spreads) == pytest.approx(servo_of_spread(math.radians(85)), abs=0.02)
     assert min(spreads) == pytest.approx(0.0, abs=0.02)
     assert max(swings) == pytest.approx(0.4, abs=0.03) and min(swings) < -0.3
     # The true shafts lag the pulses (speed limit and first-order lag), but follow them.
-    shafts = [p['left_spread'] for _, p in swimmer.mock if not math.isnan(p['left_spread'])]
+    shafts = [p[LEFT] for _, p in swimmer.mock if not math.isnan(p[LEFT])]
     assert 0.7 * max(spreads) < max(shafts) <= max(spreads) + 1e-6
     assert swimmer.sources == {FlipperEstimate.SOURCE_COMMANDED, FlipperEstimate.SOURCE_MEASURED}
 
@@ -136,9 +139,9 @@ def test_turning_sends_asymmetric_spreads_to_the_right_channels(swimmer):
     handle = swimmer.send('turn_left_85', 2)
     spin_until_future(swimmer.node, handle.get_result_async(), 20.0, 'result')
     window = swimmer.reported[start:]
-    assert max(p['right_spread'] for _, p in window) == pytest.approx(math.radians(85) / 2,
+    assert max(p[RIGHT] for _, p in window) == pytest.approx(servo_of_spread(math.radians(85)),
                                                                       abs=0.02)
-    assert max(p['left_spread'] for _, p in window) == pytest.approx(math.radians(20) / 2,
+    assert max(p[LEFT] for _, p in window) == pytest.approx(servo_of_spread(math.radians(20)),
                                                                      abs=0.02)
 
 
@@ -177,7 +180,7 @@ def test_cancel_finishes_at_a_safe_point_and_parks(swimmer):
     assert result.status == GoalStatus.STATUS_CANCELED
     assert 'safe point' in result.result.message
     spin_until(swimmer.node, lambda: swimmer.mock and abs(
-        swimmer.mock[-1][1]['left_spread']) < 0.02 and abs(swimmer.mock[-1][1]['left_swing'])
+        swimmer.mock[-1][1]['left_spread_servo']) < 0.02 and abs(swimmer.mock[-1][1]['left_swing'])
         < 0.02, 5.0, 'parked at the mock')
 
 
@@ -311,7 +314,7 @@ def test_flipperctl_set_gait_in_degrees_and_rejections(swimmer):
                 '--amplitude', '0.2')
     assert good.returncode == 0 and 'left 60 deg, right 120 deg' in good.stdout
     spin_until(swimmer.node, lambda: swimmer.mock and abs(
-        swimmer.mock[-1][1]['right_spread'] - math.radians(60)) < 0.02, 5.0, 'held 120 deg')
+        swimmer.mock[-1][1]['right_spread_servo'] - math.radians(60)) < 0.02, 5.0, 'held 120 deg')
     bad = _ctl('set-gait', '--left-deg', '200')
     assert bad.returncode == 1 and 'rejected' in bad.stdout and 'outside [0, pi]' in bad.stdout
     assert _ctl('stop').returncode == 0

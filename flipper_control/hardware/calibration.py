@@ -7,7 +7,9 @@ from flipper_control.hardware.errors import CalibrationError
 from flipper_control.model.kinematics import SERVO_TRAVEL_RAD
 from flipper_control.yaml_file import read_yaml
 
-JOINTS = ('left_spread', 'left_swing', 'right_spread', 'right_swing')
+# Named after what they measure: the spread SERVO's shaft angle (0..pi/2, half the total
+# spread of the fan) and the swing angle; the URDF and joint_states use the same names.
+JOINTS = ('left_spread_servo', 'left_swing', 'right_spread_servo', 'right_swing')
 
 
 @dataclass(frozen=True)

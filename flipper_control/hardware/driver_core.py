@@ -392,5 +392,6 @@ class DriverCore:
 def joint_angles(left_spread: float, left_swing: float, right_spread: float,
                  right_swing: float) -> dict[str, float]:
     """Total spreads (rad, 0..pi) -> servo angles (model/kinematics.py's inverse)."""
-    return {'left_spread': float(servo_of_spread(left_spread)), 'left_swing': left_swing,
-            'right_spread': float(servo_of_spread(right_spread)), 'right_swing': right_swing}
+    return {'left_spread_servo': float(servo_of_spread(left_spread)), 'left_swing': left_swing,
+            'right_spread_servo': float(servo_of_spread(right_spread)),
+            'right_swing': right_swing}

@@ -80,7 +80,7 @@ class Estimator(Node):
         self._last_swing = (now, positions['left_swing'], positions['right_swing'])
         # The driver takes Get Position replies a little outside the calibrated range
         # (REPLY_MARGIN_QUS): a reading at a stop is the stop, not an invalid angle.
-        servo = np.clip([positions['left_spread'], positions['right_spread']],
+        servo = np.clip([positions['left_spread_servo'], positions['right_spread_servo']],
                         self.geometry.servo_min, self.geometry.servo_max)
         self._publish(FlipperEstimate.SOURCE_MEASURED, message.header.stamp, servo, rates)
 
