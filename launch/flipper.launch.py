@@ -22,6 +22,7 @@ from launch_ros.events.lifecycle import ChangeState
 from launch_ros.parameter_descriptions import ParameterValue
 from lifecycle_msgs.msg import Transition
 
+from flipper_control.hardware.pty_port import MOCK_LINK
 from launch import LaunchDescription
 
 PACKAGE = 'flipper_control'
@@ -35,8 +36,7 @@ def _arguments() -> list[DeclareLaunchArgument]:
         DeclareLaunchArgument('namespace', default_value='',
                               description="the robot's namespace (one per robot), e.g. robot1"),
         DeclareLaunchArgument('port', default_value='', description=(
-            "serial port of a real Maestro; '' = start the mock, at "
-            '/tmp/flipper_maestro[_<robot>]')),
+            f"serial port of a real Maestro; '' = start the mock, at {MOCK_LINK}[_<robot>]")),
         DeclareLaunchArgument('params_file', default_value=default_params,
                               description='ROS parameters of every node'),
         DeclareLaunchArgument('use_sim_time', default_value='false',

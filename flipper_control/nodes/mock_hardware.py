@@ -14,7 +14,7 @@ from flipper_control.hardware.calibration import JOINTS, load_calibration
 from flipper_control.hardware.errors import CalibrationError
 from flipper_control.hardware.mock_device import DEVICE_FAULTS, MockMaestro
 from flipper_control.hardware.mock_server import MockServer
-from flipper_control.hardware.pty_port import PtyPort
+from flipper_control.hardware.pty_port import MOCK_LINK, PtyPort
 from flipper_control.hardware.servo_model import DEFAULT_TIME_CONSTANT_S, ServoBank
 from flipper_control.model.errors import ModelError
 from flipper_control.model.evaluate import ModelTable
@@ -56,7 +56,7 @@ class MockHardware(Node):
     def __init__(self) -> None:
         super().__init__('mock_hardware')
         self.declare_parameter('link_path', '', describe(
-            "stable symlink to the pty clients open; '' = /tmp/flipper_maestro[_<robot>] "
+            f"stable symlink to the pty clients open; '' = {MOCK_LINK}[_<robot>] "
             'for this namespace', True))
         self.declare_parameter('calibration_file', str(config_dir() / 'calibration.yaml'),
                                describe('calibration YAML (joint names, angle mapping)', True))

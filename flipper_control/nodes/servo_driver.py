@@ -30,6 +30,7 @@ from flipper_control.hardware.driver_core import (
 from flipper_control.hardware.driver_io import DriverIO
 from flipper_control.hardware.errors import CalibrationError, MaestroError
 from flipper_control.hardware.protocol import error_names
+from flipper_control.hardware.pty_port import MOCK_LINK
 from flipper_control.hardware.realtime import make_process_realtime
 from flipper_control.hardware.serial_link import SerialLink
 from flipper_control.namespace import DRIVER_STATUS_SUFFIX
@@ -103,7 +104,7 @@ class ServoDriver(LifecycleNode):
     def _declare_parameters(self) -> None:
         declare = self.declare_parameter
         declare('port', '', describe("serial device; '' = the mock's link for this namespace "
-                                     '(/tmp/flipper_maestro[_<robot>])', True))
+                                     f'({MOCK_LINK}[_<robot>])', True))
         declare('baud', 115200, describe('baud rate', True, int_range=(9600, 200000)))
         declare('calibration_file', str(config_dir() / 'calibration.yaml'),
                 describe('calibration YAML', True))
