@@ -146,3 +146,14 @@ def test_bad_calibration_names_file_joint_and_field(tmp_path, edit, message):
     with pytest.raises(CalibrationError, match=message) as error:
         load_calibration(path)
     assert str(path) in str(error.value)
+
+
+def test_a_calibration_from_before_the_joint_rename_says_what_to_rename(tmp_path):
+    path = tmp_path / 'calibration.yaml'
+    path.write_text(open('config/calibration.yaml').read().replace(
+        'left_spread_servo:', 'left_spread:').replace('right_spread_servo:', 'right_spread:'))
+    with pytest.raises(CalibrationError) as error:
+        load_calibration(path)
+    assert str(error.value).endswith(
+        'rename left_spread to left_spread_servo, right_spread to right_spread_servo (joints '
+        'were renamed in 0.2.0)')

@@ -3,6 +3,8 @@
 from dataclasses import dataclass, fields
 from pathlib import Path
 
+import yaml
+
 from flipper_control.hardware.errors import CalibrationError
 from flipper_control.model.kinematics import SERVO_TRAVEL_RAD
 from flipper_control.yaml_file import read_yaml
@@ -84,10 +86,29 @@ def _check_joint(where: str, joint: JointCalibration) -> None:
                                f'[{low:g}, {high:.4g}] rad (0..90 deg)')
 
 
+# Joint keys of calibration files before 0.2.0 -> their names now (CHANGELOG.rst).
+RENAMED_JOINTS = {'left_spread': 'left_spread_servo', 'right_spread': 'right_spread_servo'}
+
+
+def _rename_hint(path: Path) -> str:
+    """Say which old joint keys a file has, so an upgrade error says what to rename."""
+    try:
+        joints = (yaml.safe_load(path.read_text()) or {}).get('joints') or {}
+        old = [name for name in RENAMED_JOINTS if name in joints]
+    except (OSError, yaml.YAMLError, AttributeError):
+        return ''
+    return ('; rename ' + ', '.join(f'{name} to {RENAMED_JOINTS[name]}' for name in old)
+            + ' (joints were renamed in 0.2.0)') if old else ''
+
+
 def load_calibration(path: str | Path) -> Calibration:
     """Load and validate a calibration file; errors name the file, the joint and the field."""
     path = Path(path)
-    joints_raw = read_yaml(path, CalibrationError, 'calibration', schema='calibration')['joints']
+    try:
+        raw = read_yaml(path, CalibrationError, 'calibration', schema='calibration')
+    except CalibrationError as error:
+        raise CalibrationError(f'{error}{_rename_hint(path)}') from None
+    joints_raw = raw['joints']
     joints = {name: _joint(path, name, joints_raw[name]) for name in JOINTS}
     seen: dict[int, str] = {}
     for joint in joints.values():
