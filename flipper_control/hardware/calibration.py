@@ -95,7 +95,7 @@ def _rename_hint(path: Path) -> str:
     try:
         joints = (yaml.safe_load(path.read_text()) or {}).get('joints') or {}
         old = [name for name in RENAMED_JOINTS if name in joints]
-    except (OSError, yaml.YAMLError, AttributeError):
+    except (OSError, ValueError, yaml.YAMLError, AttributeError):   # ValueError: not UTF-8
         return ''
     return ('; rename ' + ', '.join(f'{name} to {RENAMED_JOINTS[name]}' for name in old)
             + ' (joints were renamed in 0.2.0)') if old else ''
