@@ -19,16 +19,19 @@ import yaml
 SCHEMA_DIR = Path(__file__).parent / 'schemas'
 
 
-def config_dir() -> Path:
-    """Return config/: the installed share folder if the package is installed, else the tree's."""
-    env = os.environ.get('FLIPPER_CONFIG_DIR')
-    if env:
-        return Path(env)
-    source_tree = Path(__file__).resolve().parents[1] / 'config'
-    if source_tree.is_dir():
+def package_share() -> Path:
+    """The package's data root: the source tree if run from it, else the installed share."""
+    source_tree = Path(__file__).resolve().parents[1]
+    if (source_tree / 'config').is_dir():
         return source_tree
     from ament_index_python.packages import get_package_share_directory
-    return Path(get_package_share_directory('flipper_control')) / 'config'
+    return Path(get_package_share_directory('flipper_control'))
+
+
+def config_dir() -> Path:
+    """Return config/ ($FLIPPER_CONFIG_DIR if set), from package_share()."""
+    env = os.environ.get('FLIPPER_CONFIG_DIR')
+    return Path(env) if env else package_share() / 'config'
 
 
 @cache

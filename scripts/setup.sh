@@ -69,7 +69,7 @@ build_inputs() {
   {
     ls package.xml setup.py setup.cfg LICENSE CHANGELOG.rst flipper_interfaces_msgs/package.xml \
        flipper_interfaces_msgs/CMakeLists.txt
-    find resource config launch flipper_interfaces_msgs/msg flipper_interfaces_msgs/srv \
+    find resource config launch urdf foxglove flipper_interfaces_msgs/msg flipper_interfaces_msgs/srv \
        flipper_interfaces_msgs/action -type f -not -path '*/__pycache__/*' 2>/dev/null
   } | sort
 }
@@ -96,6 +96,25 @@ colcon_build() {
   echo "$want" > "$stamp"
 }
 
+# The tests' independent Foxglove client (test/foxglove_client): Foxglove's own protocol
+# client and CDR codec from npm, pinned by its package-lock.json.
+install_test_client() {
+  local dir="$ROOT/test/foxglove_client" stamp="$ROOT/test/foxglove_client/node_modules/.flipper-lock.sha256" want
+  if ! command -v npm >/dev/null 2>&1; then
+    say "npm not found: the Foxglove protocol test will skip (Debian: apt-get install nodejs npm)"
+    return 0
+  fi
+  want="$(hash_of "$dir/package-lock.json")"
+  if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
+    say "test client up to date ($dir)"
+    return 0
+  fi
+  say "installing the test client's npm packages ($dir)"
+  (cd "$dir" && npm ci --no-audit --no-fund --loglevel=error >"$ROOT/log/npm-ci.txt" 2>&1) \
+    || { tail -5 "$ROOT/log/npm-ci.txt" >&2; die "npm ci failed in $dir (see log/npm-ci.txt)"; }
+  echo "$want" > "$stamp"
+}
+
 main() {
   local python
   python="$(find_python)" || die "Python 3.11 is required (set FLIPPER_PYTHON=/path/to/python3.11)"
@@ -107,6 +126,7 @@ main() {
   mkdir -p "$ROOT/log"
   install_wheels
   colcon_build
+  install_test_client
 }
 
 main "$@"
