@@ -18,6 +18,7 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
@@ -34,6 +35,9 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- pip keys (rosdep installs them with pip): mcap-ros2-support brings mcap and zstandard -->
   <exec_depend>mcap-ros2-support</exec_depend>
+  <!-- foxglove_server needs foxglove-sdk (PyPI 0.30.3), which has no rosdep key that we
+       know of: `pip install foxglove-sdk==0.30.3` (requirements/lock.txt pins it). Without
+       it foxglove_server exits with that instruction; the other nodes do not need it. -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-pytest-timeout</test_depend>

@@ -43,6 +43,16 @@ def driver_status_name(namespace: str) -> str:
     return f'{namespace}/{DRIVER_NODE}{DRIVER_STATUS_SUFFIX}'
 
 
+def frame_id(namespace: str, frame: str) -> str:
+    """Return this robot's id of a frame: 'robot1/base_link' under /robot1 (a tf prefix).
+
+    Frames of several robots then never collide in one viewer; the world frame is shared
+    and not prefixed (description.WORLD_FRAME).
+    """
+    name = robot_name(namespace)
+    return f'{name}/{frame}' if name else frame
+
+
 def driver_status(array, namespace: str):
     """Return this robot's driver status from a DiagnosticArray, or None (another robot's)."""
     name = driver_status_name(namespace)

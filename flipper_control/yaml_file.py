@@ -20,7 +20,7 @@ SCHEMA_DIR = Path(__file__).parent / 'schemas'
 
 
 def package_share() -> Path:
-    """The package's data root: the source tree if run from it, else the installed share."""
+    """Return the package data root: the source tree if run from it, else the installed share."""
     source_tree = Path(__file__).resolve().parents[1]
     if (source_tree / 'config').is_dir():
         return source_tree

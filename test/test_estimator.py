@@ -2,6 +2,7 @@
 
 import math
 
+from geometry_msgs.msg import Vector3Stamped
 import pytest
 from ros_helpers import executable, NodeProcess, spin_until, wait_for_publisher
 from sensor_msgs.msg import JointState
@@ -52,6 +53,9 @@ def test_commanded_spreads_and_swing_rates_give_the_models_estimate(estimator):
     _assert_side_matches(estimate.right, expected.right)
     assert estimate.total_thrust == pytest.approx(expected.total_thrust, rel=1e-9)
     assert estimate.yaw_moment == pytest.approx(expected.yaw_moment, rel=1e-9)
+    # The frames of urdf/flipper_robot.urdf: the body for the pair, each toe pivot per side.
+    assert (estimate.header.frame_id, estimate.left.frame_id, estimate.right.frame_id) == (
+        'base_link', 'left_flipper', 'right_flipper')
 
 
 def test_measured_servo_angles_and_swing_rate_from_two_readings(estimator):
@@ -82,8 +86,18 @@ def test_a_command_outside_the_spread_range_is_rejected_and_counted(estimator):
     publisher = node.create_publisher(FlipperCommand, 'flipper/command', 10)
     command = FlipperCommand()
     command.left.spread_angle = 4.0   # > pi
-    spin_until(node, lambda: publisher.publish(command) or 'ignored (' in process.output(),
+    spin_until(node, lambda: publisher.publish(command) or 'so far)' in process.output(),
                30.0, 'the rejection logged')
     assert not [e for e in received if e.source == FlipperEstimate.SOURCE_COMMANDED]
-    assert 'flipper/command with missing, NaN, inf or out-of-range values ignored (1 so far)' \
+    assert 'flipper/command ignored: missing, NaN, inf or out-of-range values (1 so far)' \
         in process.output()
+
+
+def test_a_water_current_in_another_frame_is_refused_not_used_untransformed(estimator):
+    node, received, process = estimator
+    water = node.create_publisher(Vector3Stamped, 'water_current', 10)
+    message = Vector3Stamped()
+    message.header.frame_id, message.vector.x = 'world', -0.3
+    spin_until(node, lambda: water.publish(message) or 'so far)' in process.output(), 30.0,
+               'the refusal logged')
+    assert "water_current ignored: frame 'world' is not 'base_link'" in process.output()

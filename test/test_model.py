@@ -199,7 +199,8 @@ def test_docs_model_table_matches_the_code():
 def test_fast_body_integration_matches_scipy_solve_ivp():
     from scipy.integrate import solve_ivp
 
-    from flipper_control.model.stroke import body_drag_coefficient, body_positions
+    from flipper_control.model.body import body_drag_coefficient
+    from flipper_control.model.stroke import body_positions
 
     params = StrokeParams(math.radians(120), math.radians(120), 0.0, 0.8, 5.5, 2.0, 0.3)
     series = stroke_series(GEOMETRY, params)

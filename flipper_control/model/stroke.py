@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flipper_control.model.area import total_area
+from flipper_control.model.body import body_drag_coefficient, velocity_step
 from flipper_control.model.errors import ModelError
 from flipper_control.model.geometry import Geometry
 from flipper_control.model.hydro import hydrodynamics
@@ -188,18 +189,16 @@ def body_positions(force: NDArray, step: NDArray, strokes: int, mass: float,
                    body_drag: float) -> NDArray:
     """Body position (m) at each stroke boundary, from rest, repeating one stroke's force.
 
-    Semi-implicit Euler on m dv/dt = F - c v|v| over the stroke's own time grid (1 ms): the
-    drag term is taken implicitly, so it is stable for any step. Plain floats: about 1 ms for
-    three strokes, where scipy's solve_ivp took 47 ms and, in a node, starved the control
-    timer of the GIL. test_model checks it against solve_ivp.
+    model/body.velocity_step over the stroke's own time grid (1 ms). Plain floats: about
+    1 ms for three strokes, where scipy's solve_ivp took 47 ms and, in a node, starved the
+    control timer of the GIL. test_model checks it against solve_ivp.
     """
     velocity = position = 0.0
     edges = [0.0]
     pairs = list(zip(force.tolist(), step.tolist()))
     for _ in range(strokes):
         for push, dt in pairs:
-            damping = 1.0 + body_drag * abs(velocity) * dt / mass
-            velocity = (velocity + push * dt / mass) / damping
+            velocity = velocity_step(velocity, push, dt, mass, body_drag)
             position += velocity * dt
         edges.append(position)
     return np.array(edges)
@@ -219,9 +218,3 @@ def predict_swim(geometry: Geometry, params: StrokeParams, strokes: int = 5,
     last = float(position[-1] - position[-2])
     yaw_rate = float(np.mean(series.yaw_moment)) / body.yaw_damping_nms_per_rad
     return SwimPrediction(series.impulse, float(position[-1]), last, last / period, yaw_rate)
-
-
-def body_drag_coefficient(geometry: Geometry) -> float:
-    """C of the body's drag c v|v| (kg/m): 1/2 rho CD A."""
-    body = geometry.body
-    return 0.5 * geometry.water.density_kg_m3 * body.drag_coefficient * body.frontal_area_m2

@@ -24,7 +24,7 @@ from rclpy.signals import SignalHandlerOptions
 import yaml
 
 from flipper_control.hardware.pty_port import mock_link_path
-from flipper_control.namespace import robot_name
+from flipper_control.namespace import frame_id, robot_name
 from flipper_control.nodes import STOP_REQUESTED
 from flipper_control.yaml_file import yaml_problem
 
@@ -51,6 +51,11 @@ def read_parameters(node: Node, kind: type[T]) -> T:
     callback, which replaces the dataclass (dataclasses.replace) when it accepts the change.
     """
     return kind(**{item.name: node.get_parameter(item.name).value for item in fields(kind)})
+
+
+def robot_frame(node: Node, frame: str) -> str:
+    """Return the frame_id of one of the robot's frames under the node's namespace."""
+    return frame_id(node.get_namespace(), frame)
 
 
 def port_or_mock_link(node: Node, port: str) -> str:

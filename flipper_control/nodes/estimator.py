@@ -13,14 +13,16 @@ from flipper_control.hardware.calibration import JOINTS
 from flipper_control.model.errors import ModelError
 from flipper_control.model.estimate import estimate_pair
 from flipper_control.model.geometry import load_geometry
-from flipper_control.model.hydro import incident_water_speed
-from flipper_control.model.kinematics import servo_from_spread
+from flipper_control.model.kinematics import servo_from_spread, SIDES
 from flipper_control.nodes.common import (
     ConfigurationError,
     describe,
     read_parameters,
+    robot_frame,
     run_node,
 )
+from flipper_control.nodes.conversions import water_speed_from_msg
+from flipper_control.robot.description import BASE_FRAME, flipper_frame
 from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate, FlipperSideEstimate
 
 
@@ -38,6 +40,8 @@ class Estimator(Node):
             'model geometry YAML (drag form included); empty = config/flipper_geometry.yaml',
             True))
         self.params = read_parameters(self, EstimatorParameters)
+        self.base_frame = robot_frame(self, BASE_FRAME)
+        self.side_frames = [robot_frame(self, flipper_frame(side)) for side in SIDES]
         try:
             self.geometry = load_geometry(self.params.geometry_file or None)
         except ModelError as error:
@@ -51,9 +55,9 @@ class Estimator(Node):
         self.create_subscription(Vector3Stamped, 'water_current', self._on_water, 10)
 
     def _on_water(self, message: Vector3Stamped) -> None:
-        speed = incident_water_speed(message.vector.x)
+        speed, problem = water_speed_from_msg(message, self.base_frame)
         if speed is None:
-            return self._reject('water_current')
+            return self._reject('water_current', problem)
         self.water_speed = speed
 
     def _on_command(self, message: FlipperCommand) -> None:
@@ -84,18 +88,21 @@ class Estimator(Node):
                         self.geometry.servo_min, self.geometry.servo_max)
         self._publish(FlipperEstimate.SOURCE_MEASURED, message.header.stamp, servo, rates)
 
-    def _reject(self, topic: str) -> None:
+    def _reject(self, topic: str,
+                problem: str = 'missing, NaN, inf or out-of-range values') -> None:
         self.rejected += 1
-        self.get_logger().warn(f'{topic} with missing, NaN, inf or out-of-range values ignored '
-                               f'({self.rejected} so far)', throttle_duration_sec=2.0)
+        self.get_logger().warn(f'{topic} ignored: {problem} ({self.rejected} so far)',
+                               throttle_duration_sec=2.0)
 
     def _publish(self, source: int, stamp, servo: tuple, rates: tuple) -> None:
         pair = estimate_pair(self.geometry, servo, rates, self.water_speed)
-        message = FlipperEstimate(source=source, left=FlipperSideEstimate(**pair.left),
-                                  right=FlipperSideEstimate(**pair.right),
+        left, right = (FlipperSideEstimate(frame_id=frame, **side) for frame, side in
+                       zip(self.side_frames, (pair.left, pair.right)))
+        message = FlipperEstimate(source=source, left=left, right=right,
                                   total_thrust=pair.total_thrust, total_drag=pair.total_drag,
                                   net_force=pair.net_force, yaw_moment=pair.yaw_moment)
         message.header.stamp = stamp
+        message.header.frame_id = self.base_frame
         self.publisher.publish(message)
         margin = min(pair.left['servo_torque_margin'], pair.right['servo_torque_margin'])
         if margin < 0:

@@ -28,16 +28,22 @@ from flipper_control.hardware.calibration import load_calibration
 from flipper_control.hardware.errors import CalibrationError
 from flipper_control.model.errors import ModelError
 from flipper_control.model.geometry import load_geometry
-from flipper_control.model.hydro import incident_water_speed, MAX_WATER_SPEED_M_S
 from flipper_control.model.stroke import predict_swim
 from flipper_control.nodes.common import (
     ConfigurationError,
     describe,
     read_parameters,
+    robot_frame,
     run_node,
 )
-from flipper_control.nodes.conversions import gait_from_msg, gait_to_msg, side_to_msg
+from flipper_control.nodes.conversions import (
+    gait_from_msg,
+    gait_to_msg,
+    side_to_msg,
+    water_speed_from_msg,
+)
 from flipper_control.phases import Phase
+from flipper_control.robot.description import BASE_FRAME
 from flipper_control.yaml_file import config_dir
 from flipper_interfaces_msgs.action import Swim
 from flipper_interfaces_msgs.msg import FlipperCommand, GaitState
@@ -76,6 +82,7 @@ class GaitPhase(Node):
         self.declare_parameter('default_preset', 'forward_85', describe(
             'preset used by flipper/start and cmd_vel before any set_gait'))
         self.params = read_parameters(self, GaitParameters)
+        self.base_frame = robot_frame(self, BASE_FRAME)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._load_config()
         self.machine = GaitMachine()
@@ -195,11 +202,11 @@ class GaitPhase(Node):
                                                                            *values))
 
     def _on_water(self, message: Vector3Stamped) -> None:
-        speed = incident_water_speed(message.vector.x)
+        speed, problem = water_speed_from_msg(message, self.base_frame)
         if speed is None:
             self.rejected_inputs += 1
-            self.get_logger().warn(f'water_current NaN, inf or beyond {MAX_WATER_SPEED_M_S:g} m/s '
-                                   f'ignored ({self.rejected_inputs} so far)',
+            self.get_logger().warn(f'water_current ignored: {problem} '
+                                   f'({self.rejected_inputs} so far)',
                                    throttle_duration_sec=2.0)
             return
         changed = (speed > 0) != (self.water_speed > 0) or abs(speed - self.water_speed) > 0.01
@@ -277,6 +284,7 @@ class GaitPhase(Node):
         message = FlipperCommand(phase=output.phase, stroke=output.stroke,
                                  left=side_to_msg(output.left), right=side_to_msg(output.right))
         message.header.stamp = self.get_clock().now().to_msg()
+        message.header.frame_id = self.base_frame
         self.command_pub.publish(message)
         self._last_output = output
         if output.phase_changed:
@@ -298,6 +306,7 @@ class GaitPhase(Node):
                           phase_duration=output.phase_duration,
                           params=gait_to_msg(self.machine.gait))
         state.header.stamp = self.get_clock().now().to_msg()
+        state.header.frame_id = self.base_frame
         self.state_pub.publish(state)
 
 

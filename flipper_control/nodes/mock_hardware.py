@@ -1,4 +1,9 @@
-"""mock_hardware: a Maestro emulator on a pseudo-terminal, standing in for the servos."""
+"""mock_hardware: a Maestro emulator on a pseudo-terminal, standing in for the servos.
+
+Behind it, the simulated servo shafts, and a simulated body that they move: the stroke
+model's forces at the shafts' spread and swing rate, integrated by model/body.py (the body
+the prediction uses), published as mock/odometry (world -> base_link) for a pool rehearsal.
+"""
 
 from dataclasses import dataclass
 import math
@@ -6,6 +11,8 @@ import sys
 import threading
 import time
 
+from geometry_msgs.msg import Vector3Stamped
+from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -16,16 +23,22 @@ from flipper_control.hardware.mock_device import DEVICE_FAULTS, MockMaestro
 from flipper_control.hardware.mock_server import MockServer
 from flipper_control.hardware.pty_port import MOCK_LINK, PtyPort
 from flipper_control.hardware.servo_model import DEFAULT_TIME_CONSTANT_S, ServoBank
+from flipper_control.model.body import BodyPose, SwimmingBody
 from flipper_control.model.errors import ModelError
 from flipper_control.model.evaluate import ModelTable
 from flipper_control.model.geometry import load_geometry
+from flipper_control.model.hydro import MAX_SWING_RATE_RAD_S
+from flipper_control.model.kinematics import SIDES
 from flipper_control.nodes.common import (
     ConfigurationError,
     describe,
     port_or_mock_link,
     read_parameters,
+    robot_frame,
     run_node,
 )
+from flipper_control.nodes.conversions import water_speed_from_msg
+from flipper_control.robot.description import BASE_FRAME, WORLD_FRAME
 from flipper_control.yaml_file import config_dir
 from flipper_interfaces_msgs.srv import InjectFault
 
@@ -34,6 +47,9 @@ FAULTS = ('drop_link', *DEVICE_FAULTS, 'clear')   # drop_link and clear act on t
 # reply through the CDC-ACM driver; we take 2 ms, at least as slow (docs/hardware.md).
 MINI_MAESTRO_USB_REPLY_S = 0.002
 MAX_FAULT_DURATION_S = 3600.0
+# (spread, swing) shaft indices of each side in JOINTS order.
+SIDE_CHANNELS = tuple((JOINTS.index(f'{side}_spread_servo'), JOINTS.index(f'{side}_swing'))
+                      for side in SIDES)
 
 
 @dataclass(frozen=True)
@@ -81,7 +97,7 @@ class MockHardware(Node):
         self.params = read_parameters(self, MockParameters)
         try:
             self.calibration = load_calibration(self.params.calibration_file)
-            geometry = load_geometry() if self.params.servo_load else None
+            geometry = load_geometry()
         except (CalibrationError, ModelError) as error:
             raise ConfigurationError(str(error)) from error
         self.device = MockMaestro(channel_count=self.params.channel_count, crc=self.params.crc,
@@ -93,13 +109,19 @@ class MockHardware(Node):
         self.servos = ServoBank(
             [j.max_velocity_rad_s for j in joints], [j.neutral_rad for j in joints],
             self.params.servo_time_constant_s,
-            geometry.rated_torque_nm if geometry else float('inf'))
-        self._torque_table = ModelTable(geometry, samples=257) if geometry else None
+            geometry.rated_torque_nm if self.params.servo_load else float('inf'))
+        self.geometry = geometry
+        self._table = ModelTable(geometry, samples=257)
+        self.body = SwimmingBody(geometry)
+        self.water_speed = 0.0
+        self.base_frame = robot_frame(self, BASE_FRAME)
         self._last_step: float | None = None
         self.lock = threading.Lock()
         self.port = PtyPort(port_or_mock_link(self, self.params.link_path))
         self._open_port()
         self.joint_pub = self.create_publisher(JointState, 'mock/joint_states', 10)
+        self.odometry_pub = self.create_publisher(Odometry, 'mock/odometry', 10)
+        self.create_subscription(Vector3Stamped, 'water_current', self._on_water, 10)
         self.create_timer(1.0 / self.params.publish_rate, self._publish)
         self.create_service(InjectFault, 'mock_hardware/inject_fault', self._inject_fault)
         self._reopen_timer = None
@@ -120,19 +142,48 @@ class MockHardware(Node):
                               else math.nan for j in self.joints])
         dt = 0.0 if self._last_step is None else now - self._last_step
         self._last_step = now
+        before = self.servos.angles.copy()
         shafts = self.servos.step(dt, commanded, self._load(commanded))
+        stamp = self.get_clock().now().to_msg()
         message = JointState(name=list(JOINTS))
-        message.header.stamp = self.get_clock().now().to_msg()
+        message.header.stamp, message.header.frame_id = stamp, self.base_frame
         message.position = np.where(np.isfinite(commanded), shafts, math.nan).tolist()
         self.joint_pub.publish(message)
+        if dt > 0:
+            self._publish_odometry(stamp, self._move_body(dt, before, shafts))
 
     def _load(self, commanded: np.ndarray) -> np.ndarray:
         """Membrane torque (N*m) on the spread servos at their shaft angles; 0 on swing."""
-        if self._torque_table is None:
+        if not self.params.servo_load:
             return np.zeros(len(JOINTS))
-        table = self._torque_table
+        table = self._table
         angles = np.clip(self.servos.angles, table.grid[0], table.grid[-1])
         return np.where(self._spread_joints, np.interp(angles, table.grid, table.torque), 0.0)
+
+    def _on_water(self, message: Vector3Stamped) -> None:
+        speed, _ = water_speed_from_msg(message, self.base_frame)
+        if speed is not None:   # the estimator and gait_phase log a refusal
+            self.water_speed = speed
+
+    def _move_body(self, dt: float, before: np.ndarray, after: np.ndarray) -> BodyPose:
+        """Step the body under the model's net force of each flipper, from the true shafts."""
+        geometry, rates = self.geometry, (after - before) / dt
+        forces = []
+        for spread, swing in SIDE_CHANNELS:
+            servo = min(max(float(after[spread]), geometry.servo_min), geometry.servo_max)
+            rate = min(max(float(rates[swing]), -MAX_SWING_RATE_RAD_S), MAX_SWING_RATE_RAD_S)
+            _, thrust, drag = self._table.scalar_forces(servo, rate, self.water_speed)
+            forces.append(thrust - drag)
+        return self.body.step(dt, *forces)
+
+    def _publish_odometry(self, stamp, pose: BodyPose) -> None:
+        message = Odometry(child_frame_id=self.base_frame)
+        message.header.stamp, message.header.frame_id = stamp, WORLD_FRAME
+        position, orientation = message.pose.pose.position, message.pose.pose.orientation
+        position.x, position.y = pose.x, pose.y
+        orientation.z, orientation.w = math.sin(pose.yaw / 2), math.cos(pose.yaw / 2)
+        message.twist.twist.linear.x, message.twist.twist.angular.z = pose.speed, pose.yaw_rate
+        self.odometry_pub.publish(message)
 
     def _inject_fault(self, request: InjectFault.Request,
                       response: InjectFault.Response) -> InjectFault.Response:

@@ -39,8 +39,10 @@ from flipper_control.nodes.common import (
     describe,
     port_or_mock_link,
     read_parameters,
+    robot_frame,
     run_node,
 )
+from flipper_control.robot.description import BASE_FRAME
 from flipper_control.yaml_file import config_dir
 from flipper_interfaces_msgs.msg import FlipperCommand
 
@@ -81,6 +83,7 @@ class ServoDriver(LifecycleNode):
         self._declare_parameters()
         declare_executor(self)
         self.params = read_parameters(self, DriverParameters)
+        self.base_frame = robot_frame(self, BASE_FRAME)
         self.port = port_or_mock_link(self, self.params.port)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.core: DriverCore | None = None
@@ -346,6 +349,7 @@ class ServoDriver(LifecycleNode):
             return   # shutting down: the I/O thread still parks, nobody listens
         message = JointState(name=list(JOINTS), position=[angles[n] for n in JOINTS])
         message.header.stamp = self.get_clock().now().to_msg()
+        message.header.frame_id = self.base_frame
         try:
             self.joint_pub.publish(message)
         except RCLError:
@@ -374,6 +378,7 @@ class ServoDriver(LifecycleNode):
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
+        array.header.frame_id = self.base_frame
         self.diag_pub.publish(array)
 
     def _diagnostic_values(self, status: DiagnosticStatus) -> dict:

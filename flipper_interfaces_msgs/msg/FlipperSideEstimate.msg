@@ -1,4 +1,5 @@
 # The flipper model evaluated for one side.
+string frame_id                  # the flipper's frame, its toe pivot (urdf/flipper_robot.urdf)
 float64 servo_angle              # rad, spread servo output angle, 0..pi/2
 float64 spread_angle             # rad, total spread of the fan, 0..pi
 float64[4] toe_angles            # rad, rotation of toes a, b, e, f from closed (signed)
