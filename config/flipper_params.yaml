@@ -36,3 +36,11 @@
 /**/estimator:
   ros__parameters:
     geometry_file: ''               # '' = config/flipper_geometry.yaml of the package
+
+/**/foxglove_server:
+  ros__parameters:
+    host: 127.0.0.1                 # 0.0.0.0 opens the view (and its e-stop and cmd_vel) to the network
+    port: 8765                      # Foxglove's default; 0 = any free port
+    client_publish_topics: [cmd_vel]
+    services: [estop, reset_estop, flipper/start, flipper/stop]
+    scene_rate_hz: 25.0             # transforms and membrane updates per second, at most

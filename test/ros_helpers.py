@@ -58,19 +58,21 @@ class NodeProcess:
 POLL_S = 0.05   # how often a wait re-checks a file another process writes
 
 
-def wait_for(condition: Callable[[], bool], timeout: float, what: str,
-             action: Callable[[], object] | None = None) -> None:
-    """Poll condition (calling action between polls) until true; TimeoutError names what.
+def wait_for(condition: Callable[[], object], timeout: float, what: str,
+             action: Callable[[], object] | None = None):
+    """Poll condition (calling action between polls) until truthy; return its value.
 
-    For state outside DDS (a file, a child's output); spin_until is the one for topics.
+    TimeoutError names what. For state outside DDS (a file, a child's output); spin_until
+    is the one for topics.
     """
     deadline = time.monotonic() + timeout
-    while not condition():
+    while not (result := condition()):
         if time.monotonic() > deadline:
             raise TimeoutError(f'timed out after {timeout:.1f} s waiting for {what}')
         if action is not None:
             action()
         time.sleep(POLL_S)
+    return result
 
 
 def wait_for_path(path: Path, timeout: float = 30.0) -> None:

@@ -39,7 +39,7 @@ def test_record_the_mock_swim_and_replay_it_onto_a_fresh_driver(ros_node, tmp_pa
     bag = tmp_path / 'swim_bag'
     topics = '[/flipper/command,/joint_states,/flipper/gait_state,/flipper/estimate]'
     with NodeProcess([executable('bringup'), '--link', str(tmp_path / 'm1'), '--runs-dir',
-                      str(tmp_path)]):
+                      str(tmp_path), '--no-foxglove']):
         recorder = NodeProcess([executable('recorder'), '--ros-args', '-p', f'output:={bag}',
                                 '-p', f'topics:={topics}'])
         actions = NodeProcess([executable('recorder'), '--ros-args', '-p',

@@ -20,7 +20,7 @@ pytestmark = [pytest.mark.system, pytest.mark.timeout(120)]
 
 def test_bringup_exits_cleanly_on_sigint_with_servos_parked(ros_node, tmp_path):
     process = NodeProcess([shutil.which('bringup'), '--link', str(tmp_path / 'maestro'),
-                           '--runs-dir', str(tmp_path)])
+                           '--runs-dir', str(tmp_path), '--foxglove-port', '0'])
     try:
         swimmer = Swimmer(ros_node).ready()
         assert swimmer.call(GaitParams(mode=GaitParams.MODE_HOLD, left_spread=2.0,

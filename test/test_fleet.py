@@ -65,7 +65,7 @@ def fleet(tmp_path_factory):
     folder = tmp_path_factory.mktemp('fleet')
     processes = [NodeProcess([shutil.which('bringup'), '--namespace', robot, '--runs-dir',
                               str(folder), '--link', str(folder / f'maestro_{robot}'),
-                              '--no-record']) for robot in ROBOTS]
+                              '--no-record', '--foxglove-port', '0']) for robot in ROBOTS]
     yield folder
     for process in processes:
         process.stop(timeout=10.0)

@@ -25,7 +25,7 @@ HELD = GaitParams(mode=GaitParams.MODE_HOLD, left_spread=2.0, right_spread=2.0,
 
 def _bringup(tmp_path: Path, *args: str) -> NodeProcess:
     return NodeProcess([shutil.which('bringup'), '--runs-dir', str(tmp_path), '--no-record',
-                        *args])
+                        '--foxglove-port', '0', *args])
 
 
 def _children(pid: int) -> dict[int, str]:

@@ -109,7 +109,8 @@ def _flipperctl(host: Host, *args: str) -> subprocess.CompletedProcess:
 
 def test_link_cut_stops_the_robot_and_it_stays_stopped_until_reset(hosts, tmp_path):
     robot, operator = hosts
-    bringup = NodeProcess(robot.command(shutil.which('bringup'), '--no-record', '--runs-dir',
+    bringup = NodeProcess(robot.command(shutil.which('bringup'), '--no-record', '--no-foxglove',
+                                        '--runs-dir',
                                         str(tmp_path), '--link', str(tmp_path / 'maestro')),
                           env=robot.env)
     observer = NodeProcess(robot.command(sys.executable, str(PEERS / 'robot_observer.py'),

@@ -95,18 +95,39 @@ def field_types(text: str, package: str) -> list[tuple[str, str]]:
     return nested
 
 
-@lru_cache(maxsize=256)
-def full_definition(type_name: str) -> str:
-    """Build the rosbag2 / Foxglove 'ros2msg' schema text for pkg/msg/Type."""
-    package, name = split_type(type_name)
-    parts, seen = [msg_text(package, name).rstrip('\n')], set()
+def _with_dependencies(text: str, package: str) -> str:
+    """Append each nested type's text (depth first, once each) after its separator line."""
+    parts, seen = [text.rstrip('\n')], set()
     stack = list(reversed(field_types(parts[0], package)))
     while stack:
         dependency = stack.pop()
         if dependency in seen:
             continue
         seen.add(dependency)
-        text = msg_text(*dependency).rstrip('\n')
-        parts.append(f'{SEPARATOR}\nMSG: {dependency[0]}/{dependency[1]}\n{text}')
-        stack.extend(reversed(field_types(text, dependency[0])))
+        nested = msg_text(*dependency).rstrip('\n')
+        parts.append(f'{SEPARATOR}\nMSG: {dependency[0]}/{dependency[1]}\n{nested}')
+        stack.extend(reversed(field_types(nested, dependency[0])))
     return '\n'.join(parts) + '\n'
+
+
+@lru_cache(maxsize=256)
+def full_definition(type_name: str) -> str:
+    """Build the rosbag2 / Foxglove 'ros2msg' schema text for pkg/msg/Type."""
+    package, name = split_type(type_name)
+    return _with_dependencies(msg_text(package, name), package)
+
+
+@lru_cache(maxsize=64)
+def service_definitions(type_name: str) -> tuple[str, str]:
+    """Build the ros2msg texts of pkg/srv/Type's request and response (split at '---')."""
+    parts = type_name.split('/')
+    if len(parts) != 3 or parts[1] != 'srv':
+        raise DefinitionError(f'not a service type name: {type_name!r} (expected pkg/srv/Type)')
+    package, _, name = parts
+    path = _share(package, name) / 'srv' / f'{name}.srv'
+    if not path.is_file():
+        raise DefinitionError(f'{path} not found: no service {type_name}')
+    request, response = (re.split(r'^---\s*$', path.read_text(), maxsplit=1,
+                                  flags=re.MULTILINE) + [''])[:2]
+    return (_with_dependencies(request.strip('\n'), package).lstrip('\n'),
+            _with_dependencies(response.strip('\n'), package).lstrip('\n'))

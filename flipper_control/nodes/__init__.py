@@ -12,7 +12,8 @@ import threading
 
 STOP_REQUESTED = threading.Event()
 # The node executables (= their module names here); tools keep Python's own Ctrl-C.
-NODES = ('mock_hardware', 'servo_driver', 'gait_phase', 'estimator', 'recorder', 'replay')
+NODES = ('mock_hardware', 'servo_driver', 'gait_phase', 'estimator', 'recorder', 'replay',
+         'foxglove_server')
 
 
 def _started_as_node() -> bool:

@@ -20,6 +20,7 @@ from rclpy.exceptions import (
 )
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 import yaml
 
@@ -56,6 +57,17 @@ def read_parameters(node: Node, kind: type[T]) -> T:
 def robot_frame(node: Node, frame: str) -> str:
     """Return the frame_id of one of the robot's frames under the node's namespace."""
     return frame_id(node.get_namespace(), frame)
+
+
+def qos_for(publishers, depth: int) -> QoSProfile:
+    """Match the publishers: best effort if any is, transient local only if all are."""
+    reliability = (ReliabilityPolicy.BEST_EFFORT if any(
+        p.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for p in publishers)
+        else ReliabilityPolicy.RELIABLE)
+    durability = (DurabilityPolicy.TRANSIENT_LOCAL if publishers and all(
+        p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers)
+        else DurabilityPolicy.VOLATILE)
+    return QoSProfile(depth=depth, reliability=reliability, durability=durability)
 
 
 def port_or_mock_link(node: Node, port: str) -> str:

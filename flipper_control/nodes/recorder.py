@@ -5,7 +5,6 @@ import sys
 import time
 
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from flipper_control.bag.errors import BagError
 from flipper_control.bag.reader import message_class
@@ -14,22 +13,12 @@ from flipper_control.bag.writer import BagWriter
 from flipper_control.nodes.common import (
     ConfigurationError,
     describe,
+    qos_for,
     read_parameters,
     run_node,
 )
 
 QUEUE_DEPTH = 1000
-
-
-def qos_for(publishers) -> QoSProfile:
-    """Match the publishers: best effort if any is, transient local only if all are."""
-    reliability = (ReliabilityPolicy.BEST_EFFORT if any(
-        p.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for p in publishers)
-        else ReliabilityPolicy.RELIABLE)
-    durability = (DurabilityPolicy.TRANSIENT_LOCAL if publishers and all(
-        p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers)
-        else DurabilityPolicy.VOLATILE)
-    return QoSProfile(depth=QUEUE_DEPTH, reliability=reliability, durability=durability)
 
 
 @dataclass(frozen=True)
@@ -135,7 +124,8 @@ class Recorder(Node):
                 while (taken := subscription.handle.take_message(kind, True)) is not None:
                     record(*taken)
 
-        subscription = self.create_subscription(kind, topic, on_message, qos_for(publishers),
+        subscription = self.create_subscription(kind, topic, on_message,
+                                                qos_for(publishers, QUEUE_DEPTH),
                                                 raw=True)
         self.subscriptions_by_topic[topic] = subscription
         self.get_logger().info(f'recording {topic} ({type_name})')

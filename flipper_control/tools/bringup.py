@@ -42,6 +42,8 @@ STOP_TIMEOUT_S = 0.6
 STOP_TIMEOUT_OVERRIDES_S = {'servo_driver': 1.5}
 STOP_SETTLE_S = 0.1   # lets the mock publish the parked pose before it is stopped
 START_TIMEOUT_S = 30.0
+FOXGLOVE_ADDRESS_FILE = 'foxglove_address'   # in the run folder: ws:// address, app link
+FOXGLOVE_DEFAULT_PORT = 8765   # Foxglove's default (as foxglove_bridge's)
 
 
 @dataclass
@@ -77,7 +79,20 @@ def children(args: argparse.Namespace, run_dir: Path) -> list[Child]:
     if args.record:
         result.append(Child('recorder', node_command('recorder', namespace, None,
                                                      f'output:={run_dir / "bag"}')))
+    if args.foxglove:
+        result.append(Child('foxglove_server', node_command(
+            'foxglove_server', namespace, params, f'host:={args.foxglove_host}',
+            f'port:={args.foxglove_port}',
+            f'address_file:={run_dir / FOXGLOVE_ADDRESS_FILE}')))
     return result
+
+
+def foxglove_address(run_dir: Path) -> str | None:
+    """Return the live view's ws:// address once foxglove_server serves, else None."""
+    try:
+        return (run_dir / FOXGLOVE_ADDRESS_FILE).read_text().splitlines()[0]
+    except (OSError, IndexError):
+        return None
 
 
 class Supervisor:
@@ -85,7 +100,8 @@ class Supervisor:
 
     # The driver stops with the gait: once it takes the signal it takes no command, parks,
     # then stops pulses. The mock goes last, after it has shown the parked pose.
-    STOP_ORDER = (('gait_phase', 'estimator', 'recorder', 'servo_driver'), ('mock_hardware',))
+    STOP_ORDER = (('foxglove_server', 'gait_phase', 'estimator', 'recorder', 'servo_driver'),
+                  ('mock_hardware',))
 
     def __init__(self, members: list[Child], log_dir: Path) -> None:
         self.members = members
@@ -164,6 +180,9 @@ def check_arguments(args: argparse.Namespace) -> str | None:
     except NamespaceError as error:
         return str(error)
     args.link = args.link or mock_link_path(robot_name(args.namespace))
+    if not 0 <= args.foxglove_port <= 65535:
+        return (f'--foxglove-port must be within 0..65535 (0 = any free port), got '
+                f'{args.foxglove_port}')
     if not (math.isfinite(args.stall_timeout) and args.stall_timeout > 0):
         return f'--stall-timeout must be a number of seconds > 0, got {args.stall_timeout}'
     try:
@@ -196,6 +215,15 @@ def _parser() -> argparse.ArgumentParser:
                         help='where the run folder (logs, bag, demo plots) goes')
     parser.add_argument('--no-record', dest='record', action='store_false',
                         help='do not record every topic to <run folder>/bag')
+    parser.add_argument('--foxglove-host', default='127.0.0.1', metavar='ADDRESS',
+                        help='address of the Foxglove live view (default 127.0.0.1, this '
+                        'computer only; 0.0.0.0 opens it, with its e-stop and cmd_vel, to the '
+                        'network)')
+    parser.add_argument('--foxglove-port', type=int, default=FOXGLOVE_DEFAULT_PORT,
+                        metavar='PORT', help=f'its port (default {FOXGLOVE_DEFAULT_PORT}; 0 = '
+                        'any free port, printed once it serves)')
+    parser.add_argument('--no-foxglove', dest='foxglove', action='store_false',
+                        help='do not start the Foxglove live view (foxglove_server)')
     parser.add_argument('--stall-timeout', type=float, default=DEFAULT_STALL_TIMEOUT_S,
                         metavar='S', help='a node silent this long on all its heartbeat '
                         f'topics is stalled: stop the set (default {DEFAULT_STALL_TIMEOUT_S:g})')
@@ -224,8 +252,12 @@ def main(argv: list[str] | None = None) -> int:
 
 def _supervise(supervisor: Supervisor, stop: dict) -> int:
     """Wait for Ctrl-C or a failure; say when the set is up, and the driver's problems."""
-    said, up = '', False
+    said, up, shown = '', False, False
     while not stop['requested']:
+        if not shown and (address := foxglove_address(supervisor.log_dir.parent)):
+            shown = True
+            print(f'bringup: Foxglove live view at {address} (Foxglove: Open connection -> '
+                  'Foxglove WebSocket)', flush=True)
         failure = supervisor.failure()
         if failure:
             print(f'bringup: {failure}', file=sys.stderr, flush=True)

@@ -13,6 +13,7 @@ from sensor_msgs.msg import JointState
 
 from flipper_control.hardware.calibration import JOINTS
 from flipper_control.namespace import driver_status
+from flipper_control.tools.bringup import foxglove_address
 from flipper_control.tools.estimate_rows import ESTIMATE_COLUMNS, estimate_row, plot_estimates
 from flipper_interfaces_msgs.action import Swim
 from flipper_interfaces_msgs.msg import FlipperEstimate, GaitParams, GaitState
@@ -130,6 +131,10 @@ def run_demo(run_dir: Path, stop: dict, supervisor, namespace: str = '') -> int:
                           'servo_driver to become active')
         client.spin_until(lambda: client.swim.server_is_ready(), 30.0, 'the flipper/swim action')
         client.spin_until(lambda: client.estimates, 30.0, 'the estimator')
+        if any(child.name == 'foxglove_server' for child in supervisor.members):
+            client.spin_until(lambda: foxglove_address(run_dir), 30.0, 'the Foxglove server')
+            print(f'demo: watch it live in Foxglove at {foxglove_address(run_dir)} (layout: '
+                  'foxglove/flipper_layout.json)', flush=True)
         results = [client.swim_preset(preset, strokes) for preset, strokes in SCRIPT]
         future = client.set_gait.call_async(SetGait.Request(params=GaitParams(
             mode=GaitParams.MODE_STOP)))

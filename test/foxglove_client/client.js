@@ -5,10 +5,12 @@
 // usage: node client.js ws://127.0.0.1:PORT
 // stdout: one JSON object per line (serverInfo, channels, services, message, response, error)
 // stdin:  one JSON command per line:
-//   {"op": "subscribe", "topic": "/joint_states"}
+//   {"op": "subscribe", "topic": "/joint_states"}       (decoded: cdr / ros2msg channels)
+//   {"op": "subscribe", "topic": "/flipper/transforms", "raw": true}   (sizes only)
 //   {"op": "publish", "topic": "/cmd_vel", "schemaName": "geometry_msgs/msg/Twist",
 //    "definition": "<ros2msg text>", "value": {...}}
 //   {"op": "call", "service": "/estop", "request": {}}
+//   {"op": "publishRaw", "topic": "/cmd_vel", "schemaName": "...", "hex": "00ff"}  (bad bytes)
 'use strict';
 
 const { FoxgloveClient } = require('@foxglove/ws-protocol');
@@ -46,9 +48,10 @@ function schemaOf(service, part) {
   return { encoding: 'cdr', text: service[`${part}Schema`] ?? '' };
 }
 
-const client = new FoxgloveClient({
-  ws: new WebSocket(process.argv[2], [FoxgloveClient.SUPPORTED_SUBPROTOCOL]),
-});
+// The Foxglove app offers both names of the protocol: the spec's original
+// "foxglove.websocket.v1" and "foxglove.sdk.v1", the one the Foxglove SDK's server accepts.
+const SUBPROTOCOLS = ['foxglove.sdk.v1', FoxgloveClient.SUPPORTED_SUBPROTOCOL];
+const client = new FoxgloveClient({ ws: new WebSocket(process.argv[2], SUBPROTOCOLS) });
 
 client.on('serverInfo', (info) => emit({
   event: 'serverInfo', name: info.name, capabilities: info.capabilities,
@@ -70,6 +73,9 @@ client.on('advertiseServices', (advertised) => {
 client.on('message', ({ subscriptionId, data }) => {
   const subscription = readers.get(subscriptionId);
   if (!subscription) return;
+  if (!subscription.reader) {
+    return emit({ event: 'raw', topic: subscription.topic, bytes: data.byteLength });
+  }
   try {
     emit({ event: 'message', topic: subscription.topic, value: subscription.reader.readMessage(data) });
   } catch (error) {
@@ -90,9 +96,13 @@ client.on('error', (error) => emit({ event: 'error', message: String(error.messa
 client.on('close', () => { emit({ event: 'closed' }); process.exit(0); });
 
 const commands = {
-  subscribe({ topic }) {
+  subscribe({ topic, raw }) {
     const channel = channels.get(topic);
     if (!channel) return emit({ event: 'error', message: `no channel ${topic}` });
+    if (raw) {
+      readers.set(client.subscribe(channel.id), { topic, reader: null });
+      return emit({ event: 'subscribed', topic });
+    }
     if (channel.encoding !== 'cdr' || channel.schemaEncoding !== 'ros2msg') {
       return emit({ event: 'error', message: `${topic} is ${channel.encoding}/${channel.schemaEncoding}` });
     }
@@ -104,6 +114,12 @@ const commands = {
     const id = client.advertise({ topic, encoding: 'cdr', schemaName, schemaEncoding: 'ros2msg',
       schema: definition });
     client.sendMessage(id, codecFor(definition).writer.writeMessage(value));
+    emit({ event: 'published', topic });
+  },
+  publishRaw({ topic, schemaName, hex }) {
+    const id = client.advertise({ topic, encoding: 'cdr', schemaName, schemaEncoding: 'ros2msg',
+      schema: '' });
+    client.sendMessage(id, Uint8Array.from(Buffer.from(hex, 'hex')));
     emit({ event: 'published', topic });
   },
   call({ service: name, request }) {

@@ -1,0 +1,280 @@
+"""foxglove_server: the live view of the running graph in Foxglove (viewer/live_view.py).
+
+Every topic of the graph becomes a Foxglove channel (raw CDR, ros2msg schema), subscribed in
+ROS only while a client watches it. The robot description is published as
+robot_description (std_msgs/String, transient local, as robot_state_publisher does) and the
+toe transforms and membrane come from joint_states through the URDF's kinematics; the
+mock's odometry places the body in the world. Operators may publish cmd_vel and call the
+e-stop and gait services from Foxglove; everything else a client sends is refused.
+"""
+
+from dataclasses import dataclass
+import math
+from pathlib import Path
+import sys
+import threading
+import time
+
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from flipper_control.bag.reader import message_class
+from flipper_control.bag.recording import is_hidden
+from flipper_control.nodes.common import (
+    ConfigurationError,
+    describe,
+    qos_for,
+    read_parameters,
+    robot_frame,
+    run_node,
+)
+from flipper_control.robot.description import urdf_file
+from flipper_control.robot.errors import DescriptionError
+
+try:
+    from flipper_control.viewer.live_view import (
+        DEFAULT_PORT,
+        LiveView,
+        LiveViewError,
+        OfferedService,
+    )
+    from flipper_control.viewer.scene import RobotScene
+except ImportError as missing:   # foxglove-sdk is a pip package without a rosdep key
+    SDK_MISSING: ImportError | None = missing
+    DEFAULT_PORT = 8765
+else:
+    SDK_MISSING = None
+
+# Topics a Foxglove client may publish on, with the type the graph expects there.
+CLIENT_TOPIC_TYPES = {'cmd_vel': 'geometry_msgs/msg/Twist',
+                      'water_current': 'geometry_msgs/msg/Vector3Stamped'}
+TRIGGER_SERVICES = ('estop', 'reset_estop', 'flipper/start', 'flipper/stop')
+SERVICE_TIMEOUT_S = 5.0
+QUEUE_DEPTH = 10
+SCENE_TOPIC = 'flipper'   # <namespace>/flipper/transforms and .../membrane
+
+
+@dataclass(frozen=True)
+class FoxgloveParameters:
+    """The node's parameters as declared (names and meanings in the descriptors)."""
+
+    host: str
+    port: int
+    client_publish_topics: list[str]
+    services: list[str]
+    include_hidden_topics: bool
+    discovery_period_s: float
+    scene_rate_hz: float
+    address_file: str
+
+
+class FoxgloveServer(Node):
+    def __init__(self) -> None:
+        super().__init__('foxglove_server')
+        self.declare_parameter('host', '127.0.0.1', describe(
+            'address to listen on; 127.0.0.1 keeps the view on this computer, 0.0.0.0 opens '
+            'it to the network (anyone who reaches it can press e-stop and drive)', True))
+        self.declare_parameter('port', DEFAULT_PORT, describe(
+            'WebSocket port; 0 = any free port (the log and address_file say which)', True,
+            int_range=(0, 65535)))
+        self.declare_parameter('client_publish_topics', ['cmd_vel'], describe(
+            f'topics Foxglove clients may publish on, of {sorted(CLIENT_TOPIC_TYPES)}', True))
+        self.declare_parameter('services', list(TRIGGER_SERVICES), describe(
+            f'std_srvs/Trigger services offered to clients, of {list(TRIGGER_SERVICES)}', True))
+        self.declare_parameter('include_hidden_topics', False, describe(
+            'also forward hidden topics (action internals)', True))
+        self.declare_parameter('discovery_period_s', 1.0, describe(
+            'how often to look for new topics', True, float_range=(0.1, 60.0)))
+        self.declare_parameter('scene_rate_hz', 25.0, describe(
+            'most transforms and membrane updates per second (from joint_states)', True,
+            float_range=(1.0, 100.0)))
+        self.declare_parameter('address_file', '', describe(
+            'write the ws:// address and the Foxglove app link here once serving', True))
+        self.params = params = read_parameters(self, FoxgloveParameters)
+        self._check(params)
+        try:
+            urdf = urdf_file().read_text()
+            self.scene = RobotScene(urdf, lambda frame: robot_frame(self, frame))
+        except (OSError, DescriptionError) as error:
+            raise ConfigurationError(f'robot description: {error}') from error
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_publisher(String, 'robot_description', latched).publish(String(data=urdf))
+        self.client_publishers = {
+            self.resolve_topic_name(topic): self.create_publisher(
+                message_class(CLIENT_TOPIC_TYPES[topic]), topic, QUEUE_DEPTH)
+            for topic in params.client_publish_topics}
+        self.forwarding: dict = {}
+        self.scene_subscriptions: list = []
+        self._last_scene = 0.0
+        self._skipped: set[str] = set()
+        self._wake = self.create_guard_condition(self._sync_subscriptions)
+        prefix = self.resolve_topic_name(SCENE_TOPIC)
+        self.scene_topics = {f'{prefix}/transforms', f'{prefix}/membrane'}
+        try:
+            self.view = LiveView(
+                params.host, params.port, f'flipper_control {self.get_namespace()}',
+                {topic: CLIENT_TOPIC_TYPES[topic.rsplit('/', 1)[-1]]
+                 for topic in self.client_publishers},
+                self._on_client_message, self._on_refusal, self._wake.trigger, prefix)
+        except LiveViewError as error:
+            raise ConfigurationError(f'{error} (another foxglove_server or bringup on this '
+                                     'port? pick another with port:=, or 0 for any)') from error
+        self.offered_services = [self._offered(name) for name in params.services]
+        self.create_timer(params.discovery_period_s, self._discover)
+        self._discover()
+        self._announce()
+
+    def _check(self, params: FoxgloveParameters) -> None:
+        if SDK_MISSING is not None:
+            raise ConfigurationError(f'the Foxglove SDK is not installed ({SDK_MISSING}): '
+                                     'pip install foxglove-sdk==0.30.3')
+        unknown = [t for t in params.client_publish_topics if t not in CLIENT_TOPIC_TYPES]
+        unknown += [s for s in params.services if s not in TRIGGER_SERVICES]
+        if unknown:
+            raise ConfigurationError(
+                f'unknown client topic or service {unknown}: client_publish_topics are of '
+                f'{sorted(CLIENT_TOPIC_TYPES)}, services of {list(TRIGGER_SERVICES)}')
+
+    def _announce(self) -> None:
+        url = self.view.url
+        self.get_logger().info(f'Foxglove live view at {url} (Foxglove: Open connection -> '
+                               f'Foxglove WebSocket -> {url})')
+        if self.params.address_file:
+            path = Path(self.params.address_file)
+            path.with_suffix('.tmp').write_text(f'{url}\n{self.view.app_url()}\n')
+            path.with_suffix('.tmp').replace(path)
+
+    # Graph -> Foxglove.
+    def _discover(self) -> None:
+        graph = dict(self.get_topic_names_and_types())
+        for topic in self.view.topics - set(graph):
+            self.view.remove_topic(topic)
+            self._unsubscribe(topic)
+        for topic, types in graph.items():
+            if topic in self.view.topics or topic in self._skipped:
+                continue
+            if is_hidden(topic) and not self.params.include_hidden_topics:
+                continue
+            if message_class(types[0]) is None:
+                self._skipped.add(topic)
+                self.get_logger().warn(f'not forwarding {topic}: type {types[0]} not installed')
+                continue
+            publishers = self.get_publishers_info_by_topic(topic)
+            latched = bool(publishers) and all(
+                p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers)
+            self.view.add_topic(topic, types[0], latched)
+        self._sync_subscriptions()
+        self._sync_services()
+
+    def _sync_services(self) -> None:
+        """Offer a service only while its ROS server is there: a button that can work."""
+        for service, client in self.offered_services:
+            ready = client.service_is_ready()
+            if ready and service.name not in self.view.offered:
+                self.view.offer(service)
+            elif not ready and service.name in self.view.offered:
+                self.view.withdraw(service.name)
+
+    def _sync_subscriptions(self) -> None:
+        """Subscribe in ROS to what clients watch (and latched topics); drop the rest."""
+        wanted = self.view.wanted_topics()
+        for topic in set(self.forwarding) - wanted:
+            self._unsubscribe(topic)
+        types = dict(self.get_topic_names_and_types())
+        for topic in (wanted & self.view.topics) - set(self.forwarding):
+            publishers = self.get_publishers_info_by_topic(topic)
+            if topic in types and publishers:
+                self.forwarding[topic] = self.create_subscription(
+                    message_class(types[topic][0]), topic, self._forwarder(topic),
+                    qos_for(publishers, QUEUE_DEPTH), raw=True)
+        self._sync_scene(bool(wanted & self.scene_topics))
+
+    def _forwarder(self, topic: str):
+        view, clock = self.view, self.get_clock()
+
+        def forward(data: bytes) -> None:
+            view.forward(topic, data, clock.now().nanoseconds)
+        return forward
+
+    def _unsubscribe(self, topic: str) -> None:
+        subscription = self.forwarding.pop(topic, None)
+        if subscription is not None:
+            self.destroy_subscription(subscription)
+
+    def _sync_scene(self, watched: bool) -> None:
+        if watched and not self.scene_subscriptions:
+            self.scene_subscriptions = [
+                self.create_subscription(JointState, 'joint_states', self._on_joints, 10),
+                self.create_subscription(Odometry, 'mock/odometry', self._on_odometry, 10)]
+        elif not watched:
+            for subscription in self.scene_subscriptions:
+                self.destroy_subscription(subscription)
+            self.scene_subscriptions = []
+
+    def _on_joints(self, message: JointState) -> None:
+        now = time.monotonic()
+        if now - self._last_scene < 1.0 / self.params.scene_rate_hz:
+            return
+        positions = {name: value for name, value in zip(message.name, message.position)
+                     if math.isfinite(value)}
+        self._last_scene = now
+        stamp = self.get_clock().now().nanoseconds
+        self.view.transforms.log(self.scene.transforms(positions, stamp), log_time=stamp)
+        self.view.membrane.log(self.scene.membrane(positions, stamp), log_time=stamp)
+
+    def _on_odometry(self, message: Odometry) -> None:
+        pose = message.pose.pose
+        stamp = self.get_clock().now().nanoseconds
+        self.view.transforms.log(self.scene.body_transform(
+            (pose.position.x, pose.position.y, pose.position.z),
+            (pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w),
+            stamp), log_time=stamp)
+
+    # Foxglove -> graph (called on the SDK's threads).
+    def _on_client_message(self, topic: str, type_name: str, data: bytes) -> None:
+        try:
+            message = deserialize_message(data, message_class(type_name))
+        except Exception as error:   # rclpy raises several types for malformed CDR
+            self.view.refuse(f'client message on {topic} is not a valid {type_name} '
+                              f'({type(error).__name__})')
+            return
+        self.client_publishers[topic].publish(message)
+
+    def _on_refusal(self, reason: str) -> None:
+        self.get_logger().warn(f'Foxglove client: {reason}', throttle_duration_sec=1.0)
+
+    def _offered(self, name: str) -> tuple['OfferedService', object]:
+        client = self.create_client(Trigger, name)
+        resolved = self.resolve_service_name(name)
+
+        def call(payload: bytes) -> bytes:
+            deserialize_message(payload, Trigger.Request)   # raises on a malformed request
+            if not client.service_is_ready():
+                raise RuntimeError(f'{resolved} is not available (is its node running?)')
+            future = client.call_async(Trigger.Request())
+            done = threading.Event()
+            future.add_done_callback(lambda _: done.set())
+            if not done.wait(SERVICE_TIMEOUT_S):
+                client.remove_pending_request(future)
+                raise TimeoutError(f'{resolved} did not answer within {SERVICE_TIMEOUT_S:g} s')
+            self.get_logger().info(f'Foxglove client called {resolved}: '
+                                   f'{future.result().message}')
+            return serialize_message(future.result())
+        return OfferedService(resolved, 'std_srvs/srv/Trigger', call), client
+
+    def finish(self) -> None:
+        self.view.stop()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(FoxgloveServer, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,90 @@
+"""The robot in Foxglove's schemas: the URDF's transforms and the membrane between the toes.
+
+Foxglove's 3D panel draws the URDF from robot_description and places its links by frame
+transforms; here they come from the joint angles through robot/kinematic_tree (what
+robot_state_publisher would send on /tf). The membrane is not a rigid link, so it is drawn
+as triangles between the toe pivot and neighbouring toe tips, one list per flipper.
+"""
+
+from collections.abc import Mapping
+
+from foxglove.messages import (
+    Color,
+    FrameTransform,
+    FrameTransforms,
+    Point3,
+    Quaternion,
+    SceneEntity,
+    SceneUpdate,
+    Timestamp,
+    TriangleListPrimitive,
+    Vector3,
+)
+
+from flipper_control.model.kinematics import SIDES
+from flipper_control.robot.description import (
+    BASE_FRAME,
+    flipper_frame,
+    toe_tip_frame,
+    TOES,
+    WORLD_FRAME,
+)
+from flipper_control.robot.kinematic_tree import KinematicTree
+
+MEMBRANE_COLOR = Color(r=0.2, g=0.6, b=0.9, a=0.5)
+
+
+def timestamp(stamp_ns: int) -> Timestamp:
+    return Timestamp(sec=stamp_ns // 1_000_000_000, nsec=stamp_ns % 1_000_000_000)
+
+
+def _transform(parent: str, child: str, translation, quaternion,
+               stamp: Timestamp) -> FrameTransform:
+    x, y, z = (float(v) for v in translation)
+    qx, qy, qz, qw = (float(v) for v in quaternion)
+    return FrameTransform(timestamp=stamp, parent_frame_id=parent, child_frame_id=child,
+                          translation=Vector3(x=x, y=y, z=z),
+                          rotation=Quaternion(x=qx, y=qy, z=qz, w=qw))
+
+
+class RobotScene:
+    """The robot's frames and membrane for a set of joint angles (rad), frames prefixed."""
+
+    def __init__(self, urdf_text: str, frame_id=lambda frame: frame) -> None:
+        self.tree = KinematicTree(urdf_text)
+        self.frame_id = frame_id
+
+    def transforms(self, positions: Mapping[str, float], stamp_ns: int) -> FrameTransforms:
+        """One transform per URDF joint, parent -> child."""
+        stamp = timestamp(stamp_ns)
+        return FrameTransforms(transforms=[
+            _transform(self.frame_id(t.parent), self.frame_id(t.child), t.translation,
+                       t.rotation, stamp) for t in self.tree.transforms(positions)])
+
+    def body_transform(self, translation, quaternion, stamp_ns: int) -> FrameTransforms:
+        """Return world -> base_link: the body's pose (the mock's odometry), xyz and xyzw."""
+        return FrameTransforms(transforms=[_transform(
+            WORLD_FRAME, self.frame_id(BASE_FRAME), translation, quaternion,
+            timestamp(stamp_ns))])
+
+    def membrane(self, positions: Mapping[str, float], stamp_ns: int) -> SceneUpdate:
+        """Per flipper, the four sub-flippers as triangles (pivot, tip, next tip)."""
+        poses = self.tree.link_poses(positions)
+        entities = []
+        for side in SIDES:
+            pivot_position, pivot_rotation = poses[flipper_frame(side)]
+            tips = [pivot_rotation.inv().apply(poses[toe_tip_frame(side, toe)][0]
+                                               - pivot_position) for toe in TOES]
+            points = []
+            for near, far in zip(tips, tips[1:]):
+                points += [Point3(x=0.0, y=0.0, z=0.0), _point(near), _point(far)]
+            entities.append(SceneEntity(
+                timestamp=timestamp(stamp_ns), frame_id=self.frame_id(flipper_frame(side)),
+                id=f'{side}_membrane', frame_locked=True,
+                triangles=[TriangleListPrimitive(points=points, color=MEMBRANE_COLOR)]))
+        return SceneUpdate(entities=entities)
+
+
+def _point(vector) -> Point3:
+    x, y, z = (float(v) for v in vector)
+    return Point3(x=x, y=y, z=z)

@@ -1,0 +1,152 @@
+"""The live view against an independent Foxglove client: channels, CDR payloads, operator input.
+
+bringup with the mock and foxglove_server on a free port; the client is Foxglove's own
+protocol client and CDR codec (test/foxglove_peer.py). In its own module so that no other
+bringup shares the ROS domain while it runs.
+"""
+
+import shutil
+
+from foxglove_peer import FoxgloveClient, TWIST_DEFINITION
+from geometry_msgs.msg import Twist
+import pytest
+from ros_helpers import NodeProcess, spin_until, wait_for
+
+from flipper_control.hardware.calibration import JOINTS
+from flipper_control.tools.bringup import foxglove_address
+
+pytestmark = [pytest.mark.system, pytest.mark.timeout(180)]
+
+ROS_CHANNELS = {
+    '/flipper/estimate': 'flipper_interfaces_msgs/msg/FlipperEstimate',
+    '/flipper/command': 'flipper_interfaces_msgs/msg/FlipperCommand',
+    '/flipper/gait_state': 'flipper_interfaces_msgs/msg/GaitState',
+    '/joint_states': 'sensor_msgs/msg/JointState',
+    '/mock/odometry': 'nav_msgs/msg/Odometry',
+    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+    '/robot_description': 'std_msgs/msg/String',
+}
+SERVICES = ('estop', 'reset_estop', 'flipper/start', 'flipper/stop')
+SCENE_CHANNELS = {'/flipper/transforms': 'foxglove.FrameTransforms',
+                  '/flipper/membrane': 'foxglove.SceneUpdate'}
+
+
+@pytest.fixture(scope='module')
+def live(tmp_path_factory):
+    folder = tmp_path_factory.mktemp('live')
+    process = NodeProcess([shutil.which('bringup'), '--link', str(folder / 'maestro'),
+                           '--runs-dir', str(folder), '--no-record', '--foxglove-port', '0'])
+    try:
+        run_dirs = wait_for(lambda: [d for d in folder.glob('run-*') if foxglove_address(d)],
+                            60.0, 'foxglove_server to serve')
+        client = FoxgloveClient(foxglove_address(run_dirs[0]))
+        try:
+            client.wait_for(lambda: ROS_CHANNELS.keys() <= client.channels().keys(), 30.0,
+                            'the graph topics as channels')
+            client.wait_for(lambda: len(_services(client)) == len(SERVICES), 30.0,
+                            'the services, once their nodes are up')
+            yield process, client, run_dirs[0]
+        finally:
+            client.close()
+    finally:
+        process.stop(timeout=10.0)
+
+
+def _values(client: FoxgloveClient, topic: str) -> list[dict]:
+    return [event['value'] for event in client.of('message', topic)]
+
+
+def _call(client: FoxgloveClient, service: str) -> dict:
+    before = len(client.of('response'))
+    client.send('call', service=service, request={})
+    return client.wait_for(lambda: client.of('response')[before:], 15.0,
+                           f'the answer of {service}')[0]
+
+
+def _services(client: FoxgloveClient) -> dict[str, str]:
+    """Return the services advertised so far (name -> type)."""
+    offered = {}
+    for event in client.of('services'):
+        offered.update({s['name']: s['type'] for s in event['services']})
+    return offered
+
+
+def test_every_topic_is_a_ros2msg_cdr_channel_and_the_services_are_offered(live):
+    _, client, _ = live
+    channels = client.channels()
+    for topic, type_name in ROS_CHANNELS.items():
+        assert (channels[topic]['schemaName'], channels[topic]['encoding'],
+                channels[topic]['schemaEncoding']) == (type_name, 'cdr', 'ros2msg'), topic
+    for topic, schema in SCENE_CHANNELS.items():
+        assert channels[topic]['schemaName'] == schema, topic
+    [info] = client.of('serverInfo')
+    assert {'clientPublish', 'services'} <= set(info['capabilities'])
+    assert info['supportedEncodings'] == ['cdr']
+    assert _services(client) == {f'/{name}': 'std_srvs/srv/Trigger' for name in SERVICES}
+
+
+def test_a_swim_seen_live_then_cmd_vel_and_estop_from_foxglove(live, ros_node):
+    _, client, _ = live
+    for topic in ('/flipper/estimate', '/joint_states', '/mock/joint_states',
+                  '/mock/odometry', '/robot_description'):
+        client.send('subscribe', topic=topic)
+    client.send('subscribe', topic='/flipper/transforms', raw=True)
+    # The latched description reaches a client that subscribed after it was published.
+    description = client.wait_for(lambda: _values(client, '/robot_description'), 15.0,
+                                  'the robot description')[0]['data']
+    assert '<robot name="flipper_robot">' in description and 'mimic' in description
+
+    started = _call(client, '/flipper/start')
+    assert started['value']['success'], started
+
+    def swinging() -> bool:
+        swings = [m['position'][JOINTS.index('left_swing')]
+                  for m in _values(client, '/joint_states')]
+        return len(swings) > 10 and max(swings) - min(swings) > 0.3
+    client.wait_for(swinging, 30.0, 'joint_states to show the swing')
+    estimates = _values(client, '/flipper/estimate')
+    assert max(e['left']['thrust'] for e in estimates) > 0.0
+    assert len({round(e['left']['spread_angle'], 3) for e in estimates}) > 1   # open and close
+    assert {e['left']['frame_id'] for e in estimates} == {'left_flipper'}
+    client.wait_for(lambda: len(client.of('raw', '/flipper/transforms')) > 5, 15.0,
+                    'toe transforms while the joints move')
+    client.wait_for(lambda: _values(client, '/mock/odometry')
+                    and _values(client, '/mock/odometry')[-1]['pose']['pose']['position']['x']
+                    > 0.002, 30.0, 'the mock body to swim forward')
+
+    heard: list[Twist] = []
+    ros_node.create_subscription(Twist, 'cmd_vel', heard.append, 10)
+    turn = {'linear': {'x': 0.05, 'y': 0.0, 'z': 0.0}, 'angular': {'x': 0.0, 'y': 0.0, 'z': 0.4}}
+    spin_until(ros_node, lambda: client.send('publish', topic='/cmd_vel',
+                                             schemaName='geometry_msgs/msg/Twist',
+                                             definition=TWIST_DEFINITION, value=turn) or heard,
+               20.0, 'the Foxglove Twist on cmd_vel')
+    assert (heard[-1].linear.x, heard[-1].angular.z) == (0.05, 0.4)
+
+    stopped = _call(client, '/estop')
+    assert stopped['value']['success'] and 'e-stop' in stopped['value']['message']
+    # Pulses off: the mock's channels go limp (NaN, which JSON carries as null).
+    client.wait_for(lambda: _values(client, '/mock/joint_states') and all(
+        p is None for p in _values(client, '/mock/joint_states')[-1]['position']), 10.0,
+        'the e-stop to cut the pulses')
+    assert _call(client, '/reset_estop')['value']['success']
+
+
+def test_a_hostile_client_is_refused_and_counted_and_the_server_keeps_serving(live):
+    _, client, run_dir = live
+    client.send('publish', topic='/flipper/command', schemaName='geometry_msgs/msg/Twist',
+                definition=TWIST_DEFINITION, value={'linear': {'x': 1.0}, 'angular': {}})
+    client.wait_for(lambda: any('/flipper/command refused' in s['message']
+                                for s in client.of('status')), 15.0, 'the refusal')
+    client.send('publishRaw', topic='/cmd_vel', schemaName='geometry_msgs/msg/Twist',
+                hex='00010000ff')   # a Twist cut after one byte
+    client.wait_for(lambda: any('is not a valid geometry_msgs/msg/Twist' in s['message']
+                                for s in client.of('status')), 15.0, 'the malformed Twist')
+    client.send('publish', topic='/cmd_vel', schemaName='std_msgs/msg/String',
+                definition='string data', value={'data': 'x'})
+    client.wait_for(lambda: any('must be geometry_msgs/msg/Twist' in s['message']
+                                for s in client.of('status')), 15.0, 'the wrong type refused')
+    log = run_dir / 'logs' / 'foxglove_server.log'
+    wait_for(lambda: 'refused so far)' in log.read_text(), 10.0, 'the refusals in the log')
+    assert 'Traceback' not in log.read_text()
+    assert _call(client, '/flipper/stop')['value']['success']   # still serving
