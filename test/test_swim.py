@@ -343,3 +343,4 @@ def test_flipperctl_without_nodes_fails_in_one_line(tmp_path):
     assert result.returncode == 1
     assert result.stderr.strip() == ('flipperctl: error: service /flipper/start is not '
                                      'available (is bringup running?)')
+

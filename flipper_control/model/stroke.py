@@ -183,6 +183,14 @@ class SwimPrediction:
     distance_last_stroke: float   # m in the last stroke
     mean_velocity_last_stroke: float   # m/s
     yaw_rate: float               # rad/s, + turns left
+    stroke_positions: tuple[float, ...] = (0.0,)   # m at each stroke boundary, from rest
+
+    def distance_after(self, strokes: int) -> float:
+        """Distance (m) after a number of strokes; past the predicted ones, at the last pace."""
+        predicted = len(self.stroke_positions) - 1
+        if strokes <= predicted:
+            return self.stroke_positions[strokes]
+        return self.stroke_positions[-1] + (strokes - predicted) * self.distance_last_stroke
 
 
 def body_positions(force: NDArray, step: NDArray, strokes: int, mass: float,
@@ -217,4 +225,5 @@ def predict_swim(geometry: Geometry, params: StrokeParams, strokes: int = 5,
                               body.mass_kg + body.added_mass_kg, body_drag_coefficient(geometry))
     last = float(position[-1] - position[-2])
     yaw_rate = float(np.mean(series.yaw_moment)) / body.yaw_damping_nms_per_rad
-    return SwimPrediction(series.impulse, float(position[-1]), last, last / period, yaw_rate)
+    return SwimPrediction(series.impulse, float(position[-1]), last, last / period, yaw_rate,
+                          tuple(position.tolist()))

@@ -49,7 +49,9 @@ from flipper_interfaces_msgs.action import Swim
 from flipper_interfaces_msgs.msg import FlipperCommand, GaitState
 from flipper_interfaces_msgs.srv import SetGait
 
-PREDICTION_STROKES = 3
+# Strokes predicted from rest for a goal: its own count, up to this (beyond: the last pace;
+# 0 = until cancelled predicts this many). About 1 ms per stroke, off the control thread.
+MAX_PREDICTED_STROKES = 20
 SWIM_RESULT_KEPT_S = 60
 
 
@@ -249,15 +251,15 @@ class GaitPhase(Node):
             goal_handle.abort()
             return result
         prediction = self._predictor.submit(predict_swim, self.geometry, gait,
-                                            PREDICTION_STROKES)
+                                            min(goal.strokes or MAX_PREDICTED_STROKES,
+                                                MAX_PREDICTED_STROKES))
         cancelling = False
         while True:
             self._wakeup = Future() if self._wakeup.done() else self._wakeup
             await self._wakeup
             done = self.machine.strokes_done
-            per_stroke = (prediction.result().distance / PREDICTION_STROKES
-                          if prediction.done() else 0.0)
-            result.strokes_completed, result.predicted_distance = done, done * per_stroke
+            predicted = prediction.result().distance_after(done) if prediction.done() else 0.0
+            result.strokes_completed, result.predicted_distance = done, predicted
             if self.active_goal is not goal_handle:
                 result.message = 'preempted by a newer goal'
                 goal_handle.abort()

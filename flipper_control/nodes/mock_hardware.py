@@ -16,6 +16,7 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
 from flipper_control.hardware.calibration import JOINTS, load_calibration
 from flipper_control.hardware.errors import CalibrationError
@@ -124,6 +125,7 @@ class MockHardware(Node):
         self.create_subscription(Vector3Stamped, 'water_current', self._on_water, 10)
         self.create_timer(1.0 / self.params.publish_rate, self._publish)
         self.create_service(InjectFault, 'mock_hardware/inject_fault', self._inject_fault)
+        self.create_service(Trigger, 'mock_hardware/reset_pose', self._reset_pose)
         self._reopen_timer = None
         self.server = MockServer(self.device, self.port, self.lock)
         self.server.start()
@@ -175,6 +177,12 @@ class MockHardware(Node):
             _, thrust, drag = self._table.scalar_forces(servo, rate, self.water_speed)
             forces.append(thrust - drag)
         return self.body.step(dt, *forces)
+
+    def _reset_pose(self, request, response: Trigger.Response) -> Trigger.Response:
+        """Put the simulated body back at the world origin, at rest (a new pool run)."""
+        self.body.pose = BodyPose()
+        response.success, response.message = True, 'body at the world origin, at rest'
+        return response
 
     def _publish_odometry(self, stamp, pose: BodyPose) -> None:
         message = Odometry(child_frame_id=self.base_frame)

@@ -9,6 +9,7 @@ import sys
 
 import numpy as np
 
+from flipper_control.hardware.errors import CalibrationError
 from flipper_control.model.area import sub_areas, tip_gaps
 from flipper_control.model.claims import claims_markdown
 from flipper_control.model.errors import ModelError
@@ -18,6 +19,8 @@ from flipper_control.model.hydro import hydrodynamics
 from flipper_control.model.kinematics import servo_from_spread, sub_spread_angles
 from flipper_control.model.membrane import design_stretch, elongations, initial_length_curve
 from flipper_control.model.stroke import FLIPPER_TYPES, predict_swim, stroke_series, StrokeParams
+from flipper_control.robot.description import robot_urdf
+from flipper_control.robot.errors import DescriptionError
 
 EVAL_UNITS = {
     'servo_angle': 'rad', 'spread_angle': 'rad', 'toe_angles': 'rad', 'sub_areas': 'm^2',
@@ -149,6 +152,18 @@ def _claims(geometry: Geometry, args: argparse.Namespace) -> None:
     print(claims_markdown(geometry))
 
 
+def _urdf(geometry: Geometry, args: argparse.Namespace) -> None:
+    try:
+        text = robot_urdf(geometry)
+    except (DescriptionError, CalibrationError) as error:
+        raise ModelError(str(error)) from error
+    if args.out:
+        Path(args.out).write_text(text)
+        print(f'wrote {args.out}')
+    else:
+        print(text, end='')
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser (also used by the docs test)."""
     parser = argparse.ArgumentParser(prog='flipper_model', description=__doc__)
@@ -177,6 +192,10 @@ def build_parser() -> argparse.ArgumentParser:
     me.set_defaults(run=_membrane)
     cl = sub.add_parser('claims', help='the docs/model.md table of paper claims')
     cl.set_defaults(run=_claims)
+    ur = sub.add_parser('urdf', help='the robot description for this geometry (the source of '
+                        'urdf/flipper_robot.urdf)')
+    ur.add_argument('--out', help='write it here instead of printing it')
+    ur.set_defaults(run=_urdf)
     return parser
 
 
