@@ -43,7 +43,7 @@ try:
         LiveViewError,
         OfferedService,
     )
-    from flipper_control.viewer.scene import RobotScene
+    from flipper_control.viewer.scene import RobotScene, SCENE_TOPIC
 except ImportError as missing:   # foxglove-sdk is a pip package without a rosdep key
     SDK_MISSING: ImportError | None = missing
     DEFAULT_PORT = 8765
@@ -56,7 +56,6 @@ CLIENT_TOPIC_TYPES = {'cmd_vel': 'geometry_msgs/msg/Twist',
 TRIGGER_SERVICES = ('estop', 'reset_estop', 'flipper/start', 'flipper/stop')
 SERVICE_TIMEOUT_S = 5.0
 QUEUE_DEPTH = 10
-SCENE_TOPIC = 'flipper'   # <namespace>/flipper/transforms and .../membrane
 
 
 @dataclass(frozen=True)

@@ -1,16 +1,22 @@
-"""flipper_bag: look inside MCAP bags (info, export to CSV, plots)."""
+"""flipper_bag: look inside MCAP bags (info, export to CSV, plots, a copy for Foxglove)."""
 
 import argparse
 from collections import defaultdict
 import csv
+import math
 from pathlib import Path
 import sys
 
+import foxglove
+from foxglove.channels import FrameTransformsChannel
 import numpy as np
 
+from flipper_control.bag.definitions import full_definition
 from flipper_control.bag.errors import BagError
-from flipper_control.bag.reader import BagReader, ros_messages
+from flipper_control.bag.reader import BagReader, message_class, ros_messages
+from flipper_control.robot.description import BASE_FRAME, urdf_file
 from flipper_control.tools.estimate_rows import estimate_row, plot_estimates
+from flipper_control.viewer.scene import RobotScene, SCENE_TOPIC
 
 GAP_FACTOR = 5.0   # a gap is an interval over 5x the topic's median period
 PROGRESS_EVERY = 20000
@@ -103,6 +109,87 @@ def plot(path: str, out: str) -> int:
     return 0
 
 
+def _scene_topics(topics: dict[str, str]) -> dict[str, str]:
+    """Each recorded joint_states or mock/odometry topic -> its robot's transforms topic."""
+    found = {}
+    for topic, type_name in topics.items():
+        for suffix, wanted in (('joint_states', 'sensor_msgs/msg/JointState'),
+                               ('mock/odometry', 'nav_msgs/msg/Odometry')):
+            robot = topic[:-len(suffix)]
+            if topic.endswith(suffix) and type_name == wanted and not robot.endswith('mock/'):
+                found[topic] = f'{robot}{SCENE_TOPIC}/transforms'
+    return found
+
+
+def _ros2_channel(context, topic: str, type_name: str):
+    return foxglove.Channel(topic, message_encoding='cdr', context=context, schema=foxglove.Schema(
+        name=type_name, encoding='ros2msg', data=full_definition(type_name).encode()))
+
+
+class _Transforms:
+    """The transforms of joint_states and odometry messages, frames prefixed as recorded."""
+
+    def __init__(self, urdf: str) -> None:
+        self.urdf = urdf
+        self.scenes: dict[str, RobotScene] = {}
+
+    def _scene(self, base_frame: str) -> RobotScene:
+        prefix = base_frame[:-len(BASE_FRAME)] if base_frame.endswith(BASE_FRAME) else ''
+        if prefix not in self.scenes:
+            self.scenes[prefix] = RobotScene(self.urdf, lambda frame: prefix + frame)
+        return self.scenes[prefix]
+
+    def of(self, decoded, stamp_ns: int):
+        if hasattr(decoded, 'child_frame_id'):   # nav_msgs/Odometry: world -> base_link
+            pose = decoded.pose.pose
+            return self._scene(decoded.child_frame_id).body_transform(
+                (pose.position.x, pose.position.y, pose.position.z),
+                (pose.orientation.x, pose.orientation.y, pose.orientation.z,
+                 pose.orientation.w), stamp_ns)
+        positions = {n: p for n, p in zip(decoded.name, decoded.position) if math.isfinite(p)}
+        return self._scene(decoded.header.frame_id).transforms(positions, stamp_ns)
+
+
+def foxglove_copy(path: str, out: str) -> int:
+    """Copy a bag into one MCAP for Foxglove, adding the toe and body transforms it lacks.
+
+    Recorded bags carry the ROS topics; the live view's transforms are Foxglove-only, so
+    they are computed here from joint_states (and the mock's odometry) with the URDF's
+    kinematics, as foxglove_server does live; robot_description is added if missing.
+    """
+    from rclpy.serialization import deserialize_message, serialize_message
+    from std_msgs.msg import String
+
+    if Path(out).exists():
+        raise BagError(f'{out} exists: give another --out (nothing is overwritten)')
+    reader = BagReader(path)
+    topics = reader.topics()
+    urdf = urdf_file().read_text()
+    sources = {source: target for source, target in _scene_topics(topics).items()
+               if target not in topics}
+    context, transforms = foxglove.Context(), _Transforms(urdf)
+    channels = {topic: _ros2_channel(context, topic, kind) for topic, kind in topics.items()}
+    targets = {target: FrameTransformsChannel(target, context=context)
+               for target in set(sources.values())}
+    added = count = 0
+    with foxglove.open_mcap(out, context=context):
+        for count, message in enumerate(reader.messages(), 1):
+            if count == 1 and sources and '/robot_description' not in topics:
+                _ros2_channel(context, '/robot_description', 'std_msgs/msg/String').log(
+                    serialize_message(String(data=urdf)), log_time=message.log_time_ns)
+            channels[message.topic].log(message.data, log_time=message.log_time_ns)
+            if message.topic in sources:
+                decoded = deserialize_message(message.data, message_class(message.type_name))
+                targets[sources[message.topic]].log(
+                    transforms.of(decoded, message.log_time_ns), log_time=message.log_time_ns)
+                added += 1
+            _progress(count)
+    _say_damage(reader)
+    print(f'wrote {out}: {count} messages copied, {added} transforms added on '
+          f'{", ".join(sorted(targets)) or "no topic (the bag has them, or no joint_states)"}')
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='flipper_bag', description=__doc__)
     sub = parser.add_subparsers(dest='command', required=True)
@@ -115,12 +202,18 @@ def main(argv: list[str] | None = None) -> int:
     pl = sub.add_parser('plot', help='spread, area, thrust/drag, servo angles; phases shaded')
     pl.add_argument('bag')
     pl.add_argument('--out', required=True)
+    fg = sub.add_parser('foxglove', help='one MCAP for Foxglove: every message, plus the toe '
+                        'and body transforms (and robot_description) the bag lacks')
+    fg.add_argument('bag')
+    fg.add_argument('--out', required=True, help='the new .mcap file')
     args = parser.parse_args(argv)
     try:
         if args.command == 'info':
             return info(args.bag)
         if args.command == 'export':
             return export(args.bag, args.topic, args.csv)
+        if args.command == 'foxglove':
+            return foxglove_copy(args.bag, args.out)
         return plot(args.bag, args.out)
     except BagError as error:
         print(f'flipper_bag: error: {error}', file=sys.stderr)

@@ -32,6 +32,8 @@ from flipper_control.robot.description import (
 from flipper_control.robot.kinematic_tree import KinematicTree
 
 MEMBRANE_COLOR = Color(r=0.2, g=0.6, b=0.9, a=0.5)
+# Under the robot's namespace: <ns>/flipper/transforms (FrameTransforms) and .../membrane.
+SCENE_TOPIC = 'flipper'
 
 
 def timestamp(stamp_ns: int) -> Timestamp:
