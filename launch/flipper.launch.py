@@ -2,9 +2,10 @@
 
 Mirrors bringup: mock_hardware (unless port:=<a real Maestro>), servo_driver as a
 LifecycleNode whose configure and activate transitions launch_ros drives (configure is
-retried every second until the port answers, as bringup's autostart does), gait_phase and
-estimator, all under one namespace with one params file (its /**/ keys apply under any
-namespace).
+retried every second until the port answers, as bringup's autostart does), gait_phase,
+estimator and foxglove_server (unless foxglove:=false; on a full install foxglove_bridge
+may serve instead), all under one namespace with one params file (its /**/ keys apply
+under any namespace).
 
   ros2 launch flipper_control flipper.launch.py namespace:=robot1 port:=/dev/ttyACM0
 """
@@ -41,6 +42,8 @@ def _arguments() -> list[DeclareLaunchArgument]:
                               description='ROS parameters of every node'),
         DeclareLaunchArgument('use_sim_time', default_value='false',
                               description='take time from /clock (replay with clock:=true)'),
+        DeclareLaunchArgument('foxglove', default_value='true', description=(
+            'start foxglove_server, the live view (its host and port: the params file)')),
     ]
 
 
@@ -71,6 +74,9 @@ def generate_launch_description() -> LaunchDescription:
              parameters=params),
         Node(package=PACKAGE, executable='estimator', name='estimator', namespace=namespace,
              parameters=params),
+        Node(package=PACKAGE, executable='foxglove_server', name='foxglove_server',
+             namespace=namespace, parameters=params,
+             condition=IfCondition(LaunchConfiguration('foxglove'))),
         RegisterEventHandler(OnStateTransition(
             target_lifecycle_node=driver, goal_state='inactive',
             entities=[_transition(driver, Transition.TRANSITION_ACTIVATE)])),

@@ -26,7 +26,8 @@ def test_launch_file_compiles(tmp_path):
 def test_launch_file_names_existing_executables_and_bringup_set():
     executables = _keyword_strings('executable')
     assert set(executables) <= set(declared_executables())
-    assert set(executables) == {'mock_hardware', 'servo_driver', 'gait_phase', 'estimator'}
+    assert set(executables) == {'mock_hardware', 'servo_driver', 'gait_phase', 'estimator',
+                                'foxglove_server'}
 
 
 def test_launch_file_uses_the_installed_params_file_with_every_node_section():
@@ -49,12 +50,12 @@ def _calls(name: str) -> list[ast.Call]:
 
 def test_launch_file_declares_the_arguments_users_set():
     declared = {call.args[0].value for call in _calls('DeclareLaunchArgument')}
-    assert declared == {'namespace', 'port', 'params_file', 'use_sim_time'}
+    assert declared == {'namespace', 'port', 'params_file', 'use_sim_time', 'foxglove'}
 
 
 def test_every_node_runs_in_the_namespace_argument_and_the_driver_is_a_lifecycle_node():
     nodes = _calls('Node') + _calls('LifecycleNode')
-    assert len(nodes) == 4
+    assert len(nodes) == 5
     for call in nodes:
         namespace = next(kw.value for kw in call.keywords if kw.arg == 'namespace')
         assert ast.unparse(namespace) == 'namespace'
