@@ -71,13 +71,15 @@ client.on('advertiseServices', (advertised) => {
   emit({ event: 'services', services: advertised.map((s) => ({ name: s.name, type: s.type })) });
 });
 client.on('message', ({ subscriptionId, data }) => {
+  const recvMs = performance.timeOrigin + performance.now();   // wall clock, sub-ms
   const subscription = readers.get(subscriptionId);
   if (!subscription) return;
   if (!subscription.reader) {
-    return emit({ event: 'raw', topic: subscription.topic, bytes: data.byteLength });
+    return emit({ event: 'raw', topic: subscription.topic, bytes: data.byteLength, recvMs });
   }
   try {
-    emit({ event: 'message', topic: subscription.topic, value: subscription.reader.readMessage(data) });
+    emit({ event: 'message', topic: subscription.topic, recvMs,
+      value: subscription.reader.readMessage(data) });
   } catch (error) {
     emit({ event: 'error', topic: subscription.topic, message: `cannot decode: ${error.message}` });
   }
