@@ -38,7 +38,10 @@ node = rclpy.create_node('latency_baseline')
 def heard(m):
     print((time.time() - (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)) * 1e3, flush=True)
 node.create_subscription(JointState, 'joint_states', heard, 100)
-rclpy.spin(node)
+try:
+    rclpy.spin(node)
+except BaseException:   # SIGTERM at the end of the run
+    pass
 """
 
 
