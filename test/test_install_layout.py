@@ -33,12 +33,16 @@ def test_the_node_list_that_takes_early_signals_matches_setup_py():
     ('/usr/bin/pytest', False),
 ])
 def test_only_node_processes_take_sigint_from_their_first_import(argv0, ours):
+    import signal
     import subprocess
     import sys
     probe = (f'import sys; sys.argv = [{argv0!r}]; import flipper_control.nodes, signal; '
              'print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)')
+    # Python keeps an inherited SIG_IGN (a background job's, or a test's that ran before):
+    # start the probe with the default disposition, as a terminal would.
     result = subprocess.run([sys.executable, '-c', probe], capture_output=True, text=True,
-                            timeout=30)
+                            timeout=30, preexec_fn=lambda: signal.signal(signal.SIGINT,
+                                                                         signal.SIG_DFL))
     assert result.stdout.strip() == str(not ours), result.stderr
 
 
