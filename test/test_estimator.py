@@ -8,13 +8,16 @@ from ros_helpers import executable, NodeProcess, spin_until, wait_for_publisher
 from sensor_msgs.msg import JointState
 
 from flipper_control.hardware.calibration import JOINTS
-from flipper_control.model.estimate import estimate_pair
+from flipper_control.model.estimate import table_estimate_pair
+from flipper_control.model.evaluate import ModelTable
 from flipper_control.model.geometry import load_geometry
 from flipper_control.model.kinematics import servo_of_spread
 from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate
 
 pytestmark = [pytest.mark.system, pytest.mark.timeout(90)]
 
+# The estimator's default path: the model's table (test_model bounds it against the exact).
+TABLE = ModelTable(load_geometry())
 SIDE_FIELDS = ('servo_angle', 'spread_angle', 'area', 'thrust', 'drag', 'swing_speed',
                'servo_torque_required')
 
@@ -47,7 +50,7 @@ def test_commanded_spreads_and_swing_rates_give_the_models_estimate(estimator):
         return [e for e in received if e.source == FlipperEstimate.SOURCE_COMMANDED]
     spin_until(node, commanded, 30.0, 'a commanded estimate')
     estimate = commanded()[-1]
-    expected = estimate_pair(load_geometry(), tuple(servo_of_spread(
+    expected = table_estimate_pair(TABLE, tuple(servo_of_spread(
         [command.left.spread_angle, command.right.spread_angle])), (5.0, 5.0), 0.0)
     _assert_side_matches(estimate.left, expected.left)
     _assert_side_matches(estimate.right, expected.right)
@@ -76,7 +79,7 @@ def test_measured_servo_angles_and_swing_rate_from_two_readings(estimator):
     spin_until(node, measured, 30.0, 'a measured estimate with a swing rate')
     estimate = measured()[-1]
     # rates: (0.4 - 0.1) / 0.1 = 3 rad/s left, (-0.2 + 0.1) / 0.1 = -1 rad/s right
-    expected = estimate_pair(load_geometry(), (0.5, 1.0), (3.0, -1.0), 0.0)
+    expected = table_estimate_pair(TABLE, (0.5, 1.0), (3.0, -1.0), 0.0)
     _assert_side_matches(estimate.left, expected.left)
     _assert_side_matches(estimate.right, expected.right)
 

@@ -22,6 +22,7 @@ pytestmark = pytest.mark.unit
 
 ROOT = Path(__file__).resolve().parents[1]
 GEOMETRY = load_geometry()
+_TABLE = ModelTable(GEOMETRY)
 servo_angles = st.floats(0.0, math.pi / 2)
 omegas = st.floats(0.5, 60.0)
 
@@ -231,3 +232,26 @@ def test_the_geometry_schema_limits_the_servo_range_to_the_servo_travel():
     schema = json.loads((SCHEMA_DIR / 'flipper_geometry.schema.json').read_text())
     items = schema['properties']['servo_range_rad']['items']
     assert (items['minimum'], items['maximum']) == pytest.approx(SERVO_TRAVEL_RAD)
+
+
+# The table path's stated error bounds (docs/model.md), per field, SI units.
+TABLE_BOUNDS = {'sub_areas': 1e-10, 'area': 1e-10, 'tip_gaps': 1e-8, 'membrane_tension': 1e-5,
+                'servo_torque_required': 1e-6, 'servo_torque_margin': 1e-6, 'thrust': 1e-8,
+                'drag': 1e-8, 'reynolds': 1e-6, 'toe_angles': 1e-12, 'spread_angle': 1e-12,
+                'servo_angle': 0.0, 'swing_speed': 1e-12}
+
+
+@settings(max_examples=300, deadline=None)
+@given(servo=st.tuples(*[st.floats(0.0, math.pi / 2)] * 2),
+       rates=st.tuples(*[st.floats(-30.0, 30.0)] * 2), va=st.floats(0.0, 1.0))
+def test_the_table_estimate_is_the_exact_estimate_within_its_stated_error(servo, rates, va):
+    from flipper_control.model.estimate import estimate_pair, table_estimate_pair
+
+    exact = estimate_pair(GEOMETRY, servo, rates, va)
+    fast = table_estimate_pair(_TABLE, servo, rates, va)
+    for side in ('left', 'right'):
+        for name, bound in TABLE_BOUNDS.items():
+            error = np.max(np.abs(np.subtract(getattr(exact, side)[name],
+                                              getattr(fast, side)[name])))
+            assert error <= bound, (side, name, error)
+    assert fast.yaw_moment == pytest.approx(exact.yaw_moment, abs=1e-8)

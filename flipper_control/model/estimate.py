@@ -4,10 +4,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flipper_control.model.evaluate import evaluate, OperatingPoint
+from flipper_control.model.evaluate import evaluate, ModelTable, OperatingPoint
 from flipper_control.model.geometry import Geometry
 from flipper_control.model.hydro import MAX_SWING_RATE_RAD_S
-from flipper_control.model.kinematics import checked_servo
+from flipper_control.model.kinematics import checked_servo, SIDES
 
 
 @dataclass
@@ -26,19 +26,38 @@ def _side(point: OperatingPoint, index: int, sign: float) -> dict:
     return {k: (v.tolist() if np.ndim(v) else float(v)) for k, v in values.items()}
 
 
+def _pair(left: dict, right: dict, arm: float) -> FlipperPairEstimate:
+    """Sum the sides; yaw moment = (right - left net force) x lateral offset (+ turns left)."""
+    left_net, right_net = left['thrust'] - left['drag'], right['thrust'] - right['drag']
+    return FlipperPairEstimate(left, right, left['thrust'] + right['thrust'],
+                               left['drag'] + right['drag'], left_net + right_net,
+                               (right_net - left_net) * arm)
+
+
+def table_estimate_pair(table: ModelTable, servo_angles: tuple[float, float],
+                        swing_rates: tuple[float, float],
+                        water_speed: float) -> FlipperPairEstimate:
+    """estimate_pair on the table: the same fields, interpolated (about 30x faster).
+
+    The estimator's default: its interpolation error (docs/model.md) is far below what the
+    servo feedback resolves.
+    """
+    sides = [table.side_estimate(float(servo), min(max(float(rate), -MAX_SWING_RATE_RAD_S),
+                                                   MAX_SWING_RATE_RAD_S), water_speed, side)
+             for servo, rate, side in zip(servo_angles, swing_rates, SIDES)]
+    return _pair(*sides, table.geometry.body.flipper_lateral_offset_m)
+
+
 def estimate_pair(geometry: Geometry, servo_angles: tuple[float, float],
                   swing_rates: tuple[float, float], water_speed: float) -> FlipperPairEstimate:
     """Model both sides (servo angles rad, swing rates rad/s, water Va m/s) in one call.
 
     Thrust is counted forward while the swing pushes (positive rate) and backward while it
-    recovers; yaw moment = (right - left net force) x lateral offset (+ turns left).
+    recovers.
     """
     servo = checked_servo(geometry, servo_angles)
     rates = np.clip(np.asarray(swing_rates, dtype=float), -MAX_SWING_RATE_RAD_S,
                     MAX_SWING_RATE_RAD_S)
     point = evaluate(geometry, servo, rates, water_speed)
-    left, right = _side(point, 0, 1.0), _side(point, 1, -1.0)
-    net = np.asarray(point.thrust) - np.asarray(point.drag)
-    return FlipperPairEstimate(
-        left, right, float(np.sum(point.thrust)), float(np.sum(point.drag)), float(net.sum()),
-        float((net[1] - net[0]) * geometry.body.flipper_lateral_offset_m))
+    return _pair(_side(point, 0, 1.0), _side(point, 1, -1.0),
+                 geometry.body.flipper_lateral_offset_m)

@@ -20,7 +20,13 @@ from flipper_control.model.hydro import (
     MAX_SWING_RATE_RAD_S,
     MAX_WATER_SPEED_M_S,
 )
-from flipper_control.model.kinematics import checked_servo, spread_angle, toe_angles
+from flipper_control.model.kinematics import (
+    checked_servo,
+    SIDES,
+    spread_angle,
+    SPREAD_PER_SERVO,
+    toe_angles,
+)
 from flipper_control.model.membrane import design_initial_lengths, membrane_state
 
 
@@ -65,9 +71,9 @@ def evaluate(geometry: Geometry, servo_angle: ArrayLike, omega: ArrayLike = 0.0,
 class ModelTable:
     """The geometric part of the model sampled over the servo range, for the control path.
 
-    Area, tension and torque depend on the servo angle alone, so they are tabulated once
-    and linearly interpolated; the hydrodynamics stay exact. The interpolation error is
-    measured by bench/model_bench.py and stated in docs/model.md.
+    Areas, gaps, tension and torque depend on the servo angle alone, so they are tabulated
+    once and linearly interpolated; the hydrodynamics stay exact. The interpolation error is
+    measured by bench/model_bench.py, bounded by test_model.py and stated in docs/model.md.
     """
 
     def __init__(self, geometry: Geometry, samples: int = 4097) -> None:
@@ -75,11 +81,16 @@ class ModelTable:
         self.grid = np.linspace(geometry.servo_min, geometry.servo_max, samples)
         lengths = design_initial_lengths(geometry)
         membrane = membrane_state(geometry, self.grid, lengths)
-        self.area = sub_areas(geometry, self.grid).sum(axis=-1)
+        self.sub_areas = sub_areas(geometry, self.grid)
+        self.area = self.sub_areas.sum(axis=-1)
+        self.tip_gaps = tip_gaps(geometry, self.grid)
         self.torque = membrane.torque_required
         self.tension = membrane.tension
         self._grid_list = self.grid.tolist()
         self._area_list = self.area.tolist()
+        self._rows = {name: getattr(self, name).tolist()
+                      for name in ('sub_areas', 'tip_gaps', 'tension', 'torque')}
+        self._toe_rates = {side: toe_angles(geometry, 1.0, side).tolist() for side in SIDES}
         self._step = (geometry.servo_max - geometry.servo_min) / (samples - 1)
         water = geometry.water
         self._force_scale = (water.force_factor * water.density_kg_m3
@@ -97,9 +108,8 @@ class ModelTable:
         hydro = hydrodynamics(self.geometry, area, omega, water_speed)
         return area, hydro.thrust, hydro.drag
 
-    def scalar_forces(self, servo_angle: float, omega: float,
-                      water_speed: float = 0.0) -> tuple[float, float, float]:
-        """(area, thrust, drag) for one point in plain Python (microseconds, no numpy)."""
+    def _locate(self, servo_angle: float, omega: float, water_speed: float) -> tuple[int, float]:
+        """Check one point (the standard messages) and find its grid cell and fraction."""
         geometry = self.geometry
         if not geometry.servo_min <= servo_angle <= geometry.servo_max:
             checked_servo(geometry, servo_angle)  # raises with the standard message
@@ -107,12 +117,45 @@ class ModelTable:
             checked_array('omega', omega, -MAX_SWING_RATE_RAD_S, MAX_SWING_RATE_RAD_S)
             checked_array('water_speed', water_speed, -MAX_WATER_SPEED_M_S, MAX_WATER_SPEED_M_S)
         index = min(bisect_right(self._grid_list, servo_angle) - 1, len(self._grid_list) - 2)
-        fraction = (servo_angle - self._grid_list[index]) / self._step
-        area = self._area_list[index] * (1 - fraction) + self._area_list[index + 1] * fraction
+        return index, (servo_angle - self._grid_list[index]) / self._step
+
+    def _hydro(self, area: float, omega: float,
+               water_speed: float) -> tuple[float, float, float, float]:
+        """(UM, thrust, drag, Re) of hydro.hydrodynamics, for one point in plain floats."""
+        geometry = self.geometry
         um = omega * geometry.swing_radius
         uw = water_speed - um if water_speed >= um else 0.0
         re = self._re_scale * max(abs(um), abs(water_speed))
         scale = self._force_scale * float(drag_coefficient(geometry, np.float64(re))) * area \
             if re >= geometry.water.reynolds_limit else \
             self._force_scale * geometry.water.drag_coefficient * area
-        return area, scale * um * abs(um), scale * uw * abs(uw)
+        return um, scale * um * abs(um), scale * uw * abs(uw), re
+
+    def scalar_forces(self, servo_angle: float, omega: float,
+                      water_speed: float = 0.0) -> tuple[float, float, float]:
+        """(area, thrust, drag) for one point in plain Python (microseconds, no numpy)."""
+        index, fraction = self._locate(servo_angle, omega, water_speed)
+        area = self._area_list[index] * (1 - fraction) + self._area_list[index + 1] * fraction
+        _, thrust, drag, _ = self._hydro(area, omega, water_speed)
+        return area, thrust, drag
+
+    def side_estimate(self, servo_angle: float, omega: float, water_speed: float,
+                      side: str) -> dict:
+        """Every FlipperSideEstimate field for one side, interpolated (plain Python)."""
+        index, fraction = self._locate(servo_angle, omega, water_speed)
+
+        def lerp(rows: list) -> list[float]:
+            return [a + (b - a) * fraction for a, b in zip(rows[index], rows[index + 1])]
+
+        rows = self._rows
+        areas = lerp(rows['sub_areas'])
+        area = sum(areas)
+        torque = rows['torque'][index] + (rows['torque'][index + 1] - rows['torque'][index]) \
+            * fraction
+        um, thrust, drag, re = self._hydro(area, omega, water_speed)
+        return {'servo_angle': servo_angle, 'spread_angle': SPREAD_PER_SERVO * servo_angle,
+                'toe_angles': [rate * servo_angle for rate in self._toe_rates[side]],
+                'sub_areas': areas, 'area': area, 'tip_gaps': lerp(rows['tip_gaps']),
+                'membrane_tension': lerp(rows['tension']), 'servo_torque_required': torque,
+                'servo_torque_margin': 1.0 - torque / self.geometry.rated_torque_nm,
+                'swing_speed': um, 'thrust': thrust, 'drag': drag, 'reynolds': re}

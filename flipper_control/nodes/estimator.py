@@ -11,7 +11,8 @@ from sensor_msgs.msg import JointState
 
 from flipper_control.hardware.calibration import JOINTS
 from flipper_control.model.errors import ModelError
-from flipper_control.model.estimate import estimate_pair
+from flipper_control.model.estimate import estimate_pair, table_estimate_pair
+from flipper_control.model.evaluate import ModelTable
 from flipper_control.model.geometry import load_geometry
 from flipper_control.model.kinematics import servo_from_spread, SIDES
 from flipper_control.nodes.common import (
@@ -31,6 +32,7 @@ class EstimatorParameters:
     """The node's parameters as declared (names and meanings in the descriptors)."""
 
     geometry_file: str
+    exact_model: bool
 
 
 class Estimator(Node):
@@ -39,6 +41,9 @@ class Estimator(Node):
         self.declare_parameter('geometry_file', '', describe(
             'model geometry YAML (drag form included); empty = config/flipper_geometry.yaml',
             True))
+        self.declare_parameter('exact_model', False, describe(
+            'evaluate the model exactly per message (0.5 ms) instead of on its table '
+            '(13 us; interpolation error in docs/model.md)', True))
         self.params = read_parameters(self, EstimatorParameters)
         self.base_frame = robot_frame(self, BASE_FRAME)
         self.side_frames = [robot_frame(self, flipper_frame(side)) for side in SIDES]
@@ -46,6 +51,7 @@ class Estimator(Node):
             self.geometry = load_geometry(self.params.geometry_file or None)
         except ModelError as error:
             raise ConfigurationError(str(error)) from error
+        self.table = None if self.params.exact_model else ModelTable(self.geometry)
         self.water_speed = 0.0
         self.rejected = 0
         self._last_swing: tuple[float, float, float] | None = None   # t, left, right
@@ -95,7 +101,9 @@ class Estimator(Node):
                                throttle_duration_sec=2.0)
 
     def _publish(self, source: int, stamp, servo: tuple, rates: tuple) -> None:
-        pair = estimate_pair(self.geometry, servo, rates, self.water_speed)
+        pair = (estimate_pair(self.geometry, servo, rates, self.water_speed)
+                if self.table is None else
+                table_estimate_pair(self.table, servo, rates, self.water_speed))
         left, right = (FlipperSideEstimate(frame_id=frame, **side) for frame, side in
                        zip(self.side_frames, (pair.left, pair.right)))
         message = FlipperEstimate(source=source, left=left, right=right,
