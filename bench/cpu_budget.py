@@ -1,26 +1,42 @@
-"""CPU, wakeups and memory per process of the node set, swimming on the mock.
+"""CPU, wakeups and memory per process of the node set swimming on the mock, against a baseline.
 
-Run: source scripts/env.sh && python bench/cpu_budget.py [--seconds 30] [--no-record]
-Starts bringup (mock, servo_driver, gait_phase, estimator, recorder), starts a continuous
-swim (flipper/start), waits 3 s, then samples /proc for every child: CPU in % of one core
-(user + system), voluntary context switches per second (wakeups) and RSS. The driver's
-command latency comes from its diagnostics.
+Run: source scripts/env.sh && python bench/cpu_budget.py [--seconds 30] [--rate 50]
+     [--no-record] [--no-foxglove] [--no-client] [--stress N] [--baseline REF]
+Starts bringup (mock, servo_driver, gait_phase, estimator, recorder, foxglove_server) with
+a continuous swim (flipper/start) at --rate Hz, one Foxglove client streaming (Foxglove's own,
+test/foxglove_client) unless --no-client, waits 3 s, then samples /proc for bringup and
+every child over --seconds: CPU in % of one core (user + system), voluntary context
+switches per second over all threads (wakeups) and RSS; then the driver's command latency
+p50 / p99 / max from its diagnostics. The same run measures the baseline REF (default: the
+commit this round started from) checked out into a temporary worktree, with this install's
+interface package, and prints the ratio. --stress N repeats both with N CPU-bound processes.
 """
 
 import argparse
+import contextlib
 import os
 from pathlib import Path
 import signal
 import subprocess
+import sys
 import tempfile
 import time
 
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / 'test'))
+from foxglove_peer import FoxgloveClient  # noqa: E402
+
 TICK = os.sysconf('SC_CLK_TCK')
+BASELINE_REF = 'aa09e70'   # main when this round started (before the live view and the budget)
+ROBOT_SIDE = ('servo_driver', 'gait_phase', 'estimator', 'recorder')
+STREAMED = ('/joint_states', '/flipper/estimate', '/flipper/command', '/diagnostics')
 
 
-def children(pid: int) -> dict[str, int]:
+def descendants(pid: int) -> dict[str, int]:
     """Node name -> pid of bringup's children (from their `-m flipper_control.nodes.X`)."""
-    found = {}
+    found = {'bringup': pid}
     for task in Path(f'/proc/{pid}/task').iterdir():
         for child in (task / 'children').read_text().split():
             argv = Path(f'/proc/{child}/cmdline').read_bytes().split(b'\0')
@@ -30,52 +46,166 @@ def children(pid: int) -> dict[str, int]:
 
 
 def sample(pid: int) -> tuple[float, int, int]:
-    """(CPU seconds, voluntary context switches, RSS kB) of a process."""
+    """(CPU seconds, voluntary context switches of all threads, RSS kB) of a process."""
     stat = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
-    status = dict(line.split(':', 1) for line in Path(f'/proc/{pid}/status').read_text()
-                  .splitlines() if ':' in line)
-    return ((int(stat[11]) + int(stat[12])) / TICK,
-            int(status['voluntary_ctxt_switches']), int(status['VmRSS'].split()[0]))
+    switches = 0
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        for line in (task / 'status').read_text().splitlines():
+            if line.startswith('voluntary_ctxt_switches'):
+                switches += int(line.split()[1])
+    rss = next(int(line.split()[1]) for line in Path(f'/proc/{pid}/status').read_text()
+               .splitlines() if line.startswith('VmRSS'))
+    return (int(stat[11]) + int(stat[12])) / TICK, switches, rss
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('--seconds', type=float, default=30.0)
-    parser.add_argument('--no-record', action='store_true')
-    args = parser.parse_args()
-    os.environ.setdefault('ROS_DOMAIN_ID', '78')
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    folder = Path(tempfile.mkdtemp(prefix='flipper_cpu_'))
-    bringup = subprocess.Popen(['bringup', '--link', str(folder / 'maestro'), '--runs-dir',
-                                str(folder), *(['--no-record'] if args.no_record else [])],
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+@contextlib.contextmanager
+def worktree(ref: str):
+    """Check ref out into a temporary worktree; remove it afterwards."""
+    folder = Path(tempfile.mkdtemp(prefix='flipper_baseline_'))
+    subprocess.run(['git', '-C', str(ROOT), 'worktree', 'add', '--detach', str(folder), ref],
+                   check=True, capture_output=True)
     try:
-        subprocess.run(['flipperctl', '--timeout', '30', 'start'], check=True,
-                       capture_output=True, timeout=60)
+        yield folder
+    finally:
+        subprocess.run(['git', '-C', str(ROOT), 'worktree', 'remove', '--force', str(folder)],
+                       capture_output=True)
+
+
+@contextlib.contextmanager
+def stress(count: int):
+    """Count CPU-bound processes for the duration."""
+    workers = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+               for _ in range(count)]
+    try:
+        yield
+    finally:
+        for worker in workers:
+            worker.kill()
+            worker.wait()
+
+
+def params_file(tree: Path, folder: Path, rate: float) -> Path:
+    """The tree's own params file with the gait at --rate."""
+    params = yaml.safe_load((tree / 'config' / 'flipper_params.yaml').read_text())
+    for key, section in params.items():
+        if key.endswith('gait_phase'):
+            section['ros__parameters']['rate'] = float(rate)
+    path = folder / f'params_{tree.name}.yaml'
+    path.write_text(yaml.safe_dump(params))
+    return path
+
+
+def start_set(tree: Path, folder: Path, args) -> subprocess.Popen:
+    """bringup of a tree (its own Python code, this install's messages)."""
+    help_text = subprocess.run([sys.executable, '-m', 'flipper_control.tools.bringup', '--help'],
+                               cwd=tree, env=_env(tree), capture_output=True, text=True).stdout
+    options = ['--link', str(folder / f'maestro_{tree.name}'), '--runs-dir', str(folder),
+               '--params-file', str(params_file(tree, folder, args.rate))]
+    if not args.record:
+        options.append('--no-record')
+    if '--foxglove-port' in help_text:
+        options += ['--no-foxglove'] if not args.foxglove else ['--foxglove-port', '0']
+    return subprocess.Popen([sys.executable, '-m', 'flipper_control.tools.bringup', *options],
+                            cwd=tree, env=_env(tree), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+
+
+def _env(tree: Path) -> dict:
+    return {**os.environ, 'PYTHONPATH': f'{tree}:{os.environ.get("PYTHONPATH", "")}'}
+
+
+def _client(folder: Path):
+    addresses = [p for p in folder.glob('run-*/foxglove_address') if p.stat().st_size]
+    if not addresses:
+        return None
+    client = FoxgloveClient(addresses[0].read_text().splitlines()[0])
+    client.wait_for(lambda: set(STREAMED) <= client.channels().keys(), 30.0, 'channels')
+    for topic in STREAMED:
+        client.send('subscribe', topic=topic, raw=True)
+    client.send('subscribe', topic='/flipper/transforms', raw=True)
+    return client
+
+
+def measure(tree: Path, folder: Path, args) -> dict:
+    """Run the set from a tree; return per-process figures and the driver's latency."""
+    bringup = start_set(tree, folder, args)
+    client = None
+    try:
+        subprocess.run(['flipperctl', '--timeout', '60', 'start'], check=True,
+                       capture_output=True, timeout=90)
+        if args.foxglove and args.client:
+            client = _client(folder)
         time.sleep(3.0)
-        pids = children(bringup.pid)
+        pids = descendants(bringup.pid)
         before = {name: sample(pid) for name, pid in pids.items()}
         start = time.monotonic()
         time.sleep(args.seconds)
         elapsed = time.monotonic() - start
         after = {name: sample(pid) for name, pid in pids.items()}
         status = subprocess.run(['flipperctl', 'status'], capture_output=True, text=True,
-                                timeout=30).stdout
+                                timeout=60).stdout
     finally:
+        if client is not None:
+            client.close()
         bringup.send_signal(signal.SIGINT)
         bringup.wait(30)
-    print(f'node set swimming on the mock, {elapsed:.0f} s; CPU in % of one core')
-    print(f'  {"process":>14} {"cpu %":>6} {"wakeups/s":>9} {"rss MB":>7}   (wakeups: voluntary '
-          f'context switches of the main thread)')
-    total = 0.0
-    for name in pids:
-        cpu = (after[name][0] - before[name][0]) / elapsed * 100
-        total += cpu
-        wakeups = (after[name][1] - before[name][1]) / elapsed
-        print(f'  {name:>14} {cpu:>6.1f} {wakeups:>9.0f} {after[name][2] / 1024:>7.1f}')
-    print(f'  {"total":>14} {total:>6.1f}')
+    figures = {name: ((after[name][0] - before[name][0]) / elapsed * 100,
+                      (after[name][1] - before[name][1]) / elapsed, after[name][2] / 1024)
+               for name in pids}
     latency = [line.strip() for line in status.splitlines() if 'latency' in line]
-    print('  ' + ('; '.join(latency) or 'driver: no latency in flipperctl status'))
+    return {'processes': figures, 'latency': '; '.join(latency) or 'no latency reported',
+            'client': client is not None}
+
+
+def report(title: str, result: dict, baseline: dict | None) -> None:
+    print(title)
+    print(f'  {"process":>16} {"cpu %":>6} {"wakeups/s":>9} {"rss MB":>7}'
+          + (f' {"baseline %":>10} {"ratio":>6}' if baseline else ''))
+    processes = result['processes']
+    for name, (cpu, wakeups, rss) in processes.items():
+        line = f'  {name:>16} {cpu:>6.1f} {wakeups:>9.0f} {rss:>7.1f}'
+        if baseline and name in baseline['processes']:
+            old = baseline['processes'][name][0]
+            line += f' {old:>10.1f} {cpu / old if old else float("nan"):>6.2f}'
+        print(line)
+    for label, names in (('robot side', ROBOT_SIDE), ('robot side + foxglove_server',
+                                                      (*ROBOT_SIDE, 'foxglove_server')),
+                         ('all', tuple(processes))):
+        total = sum(processes[n][0] for n in names if n in processes)
+        line = f'  {label:>28}: {total:5.1f} %'
+        if baseline:
+            old = sum(baseline['processes'][n][0] for n in names if n in baseline['processes'])
+            line += f'  (baseline {old:5.1f} %, ratio {total / old if old else float("nan"):.2f})'
+        print(line)
+    print(f'  driver: {result["latency"]}')
+    if baseline:
+        print(f'  baseline driver: {baseline["latency"]}')
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--seconds', type=float, default=30.0)
+    parser.add_argument('--rate', type=float, default=50.0, help='gait command rate (Hz)')
+    parser.add_argument('--no-record', dest='record', action='store_false')
+    parser.add_argument('--no-foxglove', dest='foxglove', action='store_false')
+    parser.add_argument('--no-client', dest='client', action='store_false')
+    parser.add_argument('--stress', type=int, default=0, metavar='N')
+    parser.add_argument('--baseline', default=BASELINE_REF, help="git ref; '' = none")
+    args = parser.parse_args()
+    os.environ.setdefault('ROS_DOMAIN_ID', '78')
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    folder = Path(tempfile.mkdtemp(prefix='flipper_cpu_'))
+    loads = [0] + ([args.stress] if args.stress else [])
+    with contextlib.ExitStack() as stack:
+        baseline_tree = stack.enter_context(worktree(args.baseline)) if args.baseline else None
+        for load in loads:
+            with stress(load):
+                result = measure(ROOT, folder, args)
+                old = measure(baseline_tree, folder, args) if baseline_tree else None
+            client = 'one Foxglove client streaming' if result['client'] else 'no client'
+            report(f'node set swimming on the mock at {args.rate:g} Hz, {args.seconds:g} s, '
+                   f'{load} stress processes, {client}; CPU in % of one core'
+                   + (f'; baseline {args.baseline}' if old else ''), result, old)
 
 
 if __name__ == '__main__':

@@ -234,11 +234,13 @@ def test_the_geometry_schema_limits_the_servo_range_to_the_servo_travel():
     assert (items['minimum'], items['maximum']) == pytest.approx(SERVO_TRAVEL_RAD)
 
 
-# The table path's stated error bounds (docs/model.md), per field, SI units.
+# The table path's stated error bounds (docs/model.md), per field, SI units; forces scale
+# with the area, so theirs are relative (the area's relative error, about 1e-7).
 TABLE_BOUNDS = {'sub_areas': 1e-10, 'area': 1e-10, 'tip_gaps': 1e-8, 'membrane_tension': 1e-5,
-                'servo_torque_required': 1e-6, 'servo_torque_margin': 1e-6, 'thrust': 1e-8,
-                'drag': 1e-8, 'reynolds': 1e-6, 'toe_angles': 1e-12, 'spread_angle': 1e-12,
-                'servo_angle': 0.0, 'swing_speed': 1e-12}
+                'servo_torque_required': 1e-6, 'servo_torque_margin': 1e-6,
+                'toe_angles': 1e-12, 'spread_angle': 1e-12, 'servo_angle': 0.0,
+                'swing_speed': 1e-12, 'reynolds': 1e-6}
+TABLE_RELATIVE_BOUNDS = {'thrust': 1e-6, 'drag': 1e-6}
 
 
 @settings(max_examples=300, deadline=None)
@@ -254,4 +256,7 @@ def test_the_table_estimate_is_the_exact_estimate_within_its_stated_error(servo,
             error = np.max(np.abs(np.subtract(getattr(exact, side)[name],
                                               getattr(fast, side)[name])))
             assert error <= bound, (side, name, error)
+        for name, bound in TABLE_RELATIVE_BOUNDS.items():
+            exact_value, fast_value = getattr(exact, side)[name], getattr(fast, side)[name]
+            assert fast_value == pytest.approx(exact_value, rel=bound, abs=1e-12), (side, name)
     assert fast.yaw_moment == pytest.approx(exact.yaw_moment, abs=1e-8)
