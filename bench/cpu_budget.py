@@ -16,6 +16,7 @@ import argparse
 import contextlib
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import sys
@@ -85,7 +86,7 @@ def stress(count: int):
 
 
 def params_file(tree: Path, folder: Path, rate: float) -> Path:
-    """The tree's own params file with the gait at --rate."""
+    """Write the tree's own params file with the gait at --rate; return its path."""
     params = yaml.safe_load((tree / 'config' / 'flipper_params.yaml').read_text())
     for key, section in params.items():
         if key.endswith('gait_phase'):
@@ -96,7 +97,7 @@ def params_file(tree: Path, folder: Path, rate: float) -> Path:
 
 
 def start_set(tree: Path, folder: Path, args) -> subprocess.Popen:
-    """bringup of a tree (its own Python code, this install's messages)."""
+    """Bringup of a tree (its own Python code, this install's messages)."""
     help_text = subprocess.run([sys.executable, '-m', 'flipper_control.tools.bringup', '--help'],
                                cwd=tree, env=_env(tree), capture_output=True, text=True).stdout
     options = ['--link', str(folder / f'maestro_{tree.name}'), '--runs-dir', str(folder),
@@ -152,9 +153,9 @@ def measure(tree: Path, folder: Path, args) -> dict:
     figures = {name: ((after[name][0] - before[name][0]) / elapsed * 100,
                       (after[name][1] - before[name][1]) / elapsed, after[name][2] / 1024)
                for name in pids}
-    latency = [line.strip() for line in status.splitlines() if 'latency' in line]
-    return {'processes': figures, 'latency': '; '.join(latency) or 'no latency reported',
-            'client': client is not None}
+    latency = dict(re.findall(r'command_latency_(p50|p99|max)_ms=([\d.]+)', status))
+    return {'processes': figures, 'client': client is not None,
+            'latency': ', '.join(f'{k} {v} ms' for k, v in latency.items()) or 'none reported'}
 
 
 def report(title: str, result: dict, baseline: dict | None) -> None:
@@ -177,7 +178,7 @@ def report(title: str, result: dict, baseline: dict | None) -> None:
             old = sum(baseline['processes'][n][0] for n in names if n in baseline['processes'])
             line += f'  (baseline {old:5.1f} %, ratio {total / old if old else float("nan"):.2f})'
         print(line)
-    print(f'  driver: {result["latency"]}')
+    print(f'  driver command latency: {result["latency"]}')
     if baseline:
         print(f'  baseline driver: {baseline["latency"]}')
 

@@ -44,4 +44,4 @@
     port: 8765                      # Foxglove's default; 0 = any free port
     client_publish_topics: [cmd_vel]
     services: [estop, reset_estop, flipper/start, flipper/stop]
-    scene_rate_hz: 25.0             # transforms and membrane updates per second, at most
+    scene_rate_hz: 20.0             # transforms and membrane updates per second, at most

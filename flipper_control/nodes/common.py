@@ -70,6 +70,27 @@ def qos_for(publishers, depth: int) -> QoSProfile:
     return QoSProfile(depth=depth, reliability=reliability, durability=durability)
 
 
+def polled_node(node: Node) -> Node:
+    """Return a hidden side node for subscriptions that no executor waits on.
+
+    rclpy's executor pays a fixed cost per wake-up (it rebuilds its wait set from every
+    entity): at a few hundred messages/s that cost, not the messages, is what a recorder or
+    a viewer spends (docs/benchmarks.md). DDS still fills the side node's subscriptions; a
+    timer of the node drains them with take_all, one wake-up per period.
+    """
+    return Node(f'_{node.get_name()}_polled', namespace=node.get_namespace(),
+                context=node.context, start_parameter_services=False, enable_rosout=False)
+
+
+def take_all(subscription, raw: bool = False) -> list[tuple]:
+    """Take every queued message of a subscription: (message or bytes, info dict) each."""
+    taken = []
+    with subscription.handle:
+        while (item := subscription.handle.take_message(subscription.msg_type, raw)) is not None:
+            taken.append(item)
+    return taken
+
+
 def port_or_mock_link(node: Node, port: str) -> str:
     """Return port, or for '' the mock's symlink of the node's robot (one per namespace)."""
     return port or mock_link_path(robot_name(node.get_namespace()))

@@ -6,6 +6,7 @@ import sys
 
 from geometry_msgs.msg import Vector3Stamped
 import numpy as np
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -18,13 +19,18 @@ from flipper_control.model.kinematics import servo_from_spread, SIDES
 from flipper_control.nodes.common import (
     ConfigurationError,
     describe,
+    polled_node,
     read_parameters,
     robot_frame,
     run_node,
+    take_all,
 )
 from flipper_control.nodes.conversions import water_speed_from_msg
 from flipper_control.robot.description import BASE_FRAME, flipper_frame
 from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate, FlipperSideEstimate
+
+# Inputs queued between two takes (50 Hz streams, 20 ms apart: a few; more for slow takes).
+QUEUE_DEPTH = 50
 
 
 @dataclass(frozen=True)
@@ -33,6 +39,7 @@ class EstimatorParameters:
 
     geometry_file: str
     exact_model: bool
+    take_period_s: float
 
 
 class Estimator(Node):
@@ -44,6 +51,10 @@ class Estimator(Node):
         self.declare_parameter('exact_model', False, describe(
             'evaluate the model exactly per message (0.5 ms) instead of on its table '
             '(13 us; interpolation error in docs/model.md)', True))
+        self.declare_parameter('take_period_s', 0.02, describe(
+            'how often to take the commands and joint states that arrived (one wake-up for '
+            'both streams; each still gets its estimate, stamped as its input)', True,
+            float_range=(0.001, 0.5)))
         self.params = read_parameters(self, EstimatorParameters)
         self.base_frame = robot_frame(self, BASE_FRAME)
         self.side_frames = [robot_frame(self, flipper_frame(side)) for side in SIDES]
@@ -56,9 +67,19 @@ class Estimator(Node):
         self.rejected = 0
         self._last_swing: tuple[float, float, float] | None = None   # t, left, right
         self.publisher = self.create_publisher(FlipperEstimate, 'flipper/estimate', 10)
-        self.create_subscription(FlipperCommand, 'flipper/command', self._on_command, 10)
-        self.create_subscription(JointState, 'joint_states', self._on_joints, 10)
+        self.side = polled_node(self)
+        self.streams = [(self.side.create_subscription(kind, topic, lambda _: None, QUEUE_DEPTH),
+                         handler) for kind, topic, handler in (
+            (FlipperCommand, 'flipper/command', self._on_command),
+            (JointState, 'joint_states', self._on_joints))]
         self.create_subscription(Vector3Stamped, 'water_current', self._on_water, 10)
+        self.create_timer(self.params.take_period_s, self._take,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _take(self) -> None:
+        for subscription, handler in self.streams:
+            for message, _ in take_all(subscription):
+                handler(message)
 
     def _on_water(self, message: Vector3Stamped) -> None:
         speed, problem = water_speed_from_msg(message, self.base_frame)
@@ -116,6 +137,10 @@ class Estimator(Node):
         if margin < 0:
             self.get_logger().warn(f'servo torque margin {margin:.2f} < 0: the spread servo '
                                    'cannot hold this spread', throttle_duration_sec=2.0)
+
+
+    def finish(self) -> None:
+        self.side.destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -16,6 +16,7 @@ import threading
 import time
 
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
@@ -28,10 +29,12 @@ from flipper_control.bag.recording import is_hidden
 from flipper_control.nodes.common import (
     ConfigurationError,
     describe,
+    polled_node,
     qos_for,
     read_parameters,
     robot_frame,
     run_node,
+    take_all,
 )
 from flipper_control.robot.description import urdf_file
 from flipper_control.robot.errors import DescriptionError
@@ -69,6 +72,7 @@ class FoxgloveParameters:
     include_hidden_topics: bool
     discovery_period_s: float
     scene_rate_hz: float
+    forward_period_s: float
     address_file: str
 
 
@@ -89,9 +93,12 @@ class FoxgloveServer(Node):
             'also forward hidden topics (action internals)', True))
         self.declare_parameter('discovery_period_s', 1.0, describe(
             'how often to look for new topics', True, float_range=(0.1, 60.0)))
-        self.declare_parameter('scene_rate_hz', 25.0, describe(
+        self.declare_parameter('scene_rate_hz', 20.0, describe(
             'most transforms and membrane updates per second (from joint_states)', True,
             float_range=(1.0, 100.0)))
+        self.declare_parameter('forward_period_s', 0.02, describe(
+            'how often to forward what arrived (one wake-up for every topic; the added '
+            'latency is at most this)', True, float_range=(0.001, 0.5)))
         self.declare_parameter('address_file', '', describe(
             'write the ws:// address and the Foxglove app link here once serving', True))
         self.params = params = read_parameters(self, FoxgloveParameters)
@@ -110,6 +117,7 @@ class FoxgloveServer(Node):
             for topic in params.client_publish_topics}
         self.forwarding: dict = {}
         self.scene_subscriptions: list = []
+        self.side = polled_node(self)
         self._last_scene = 0.0
         self._skipped: set[str] = set()
         self._wake = self.create_guard_condition(self._sync_subscriptions)
@@ -126,6 +134,8 @@ class FoxgloveServer(Node):
                                      'port? pick another with port:=, or 0 for any)') from error
         self.offered_services = [self._offered(name) for name in params.services]
         self.create_timer(params.discovery_period_s, self._discover)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(params.forward_period_s, self._forward, clock=steady)
         self._discover()
         self._announce()
 
@@ -189,31 +199,39 @@ class FoxgloveServer(Node):
         for topic in (wanted & self.view.topics) - set(self.forwarding):
             publishers = self.get_publishers_info_by_topic(topic)
             if topic in types and publishers:
-                self.forwarding[topic] = self.create_subscription(
-                    message_class(types[topic][0]), topic, self._forwarder(topic),
+                self.forwarding[topic] = self.side.create_subscription(
+                    message_class(types[topic][0]), topic, lambda _: None,
                     qos_for(publishers, QUEUE_DEPTH), raw=True)
         self._sync_scene(bool(wanted & self.scene_topics))
 
-    def _forwarder(self, topic: str):
-        view, clock = self.view, self.get_clock()
-
-        def forward(data: bytes) -> None:
-            view.forward(topic, data, clock.now().nanoseconds)
-        return forward
+    def _forward(self) -> None:
+        """Send what arrived on every watched topic, as it came, stamped on arrival."""
+        sim_time = self.get_parameter('use_sim_time').value
+        for topic, subscription in list(self.forwarding.items()):
+            for data, info in take_all(subscription, raw=True):
+                arrival = (self.get_clock().now().nanoseconds if sim_time
+                           else info.get('received_timestamp') or time.time_ns())
+                self.view.forward(topic, data, arrival)
+        for subscription, on_message in self.scene_subscriptions:
+            taken = take_all(subscription)
+            if taken:
+                on_message(taken[-1][0])   # the newest pose is the scene
 
     def _unsubscribe(self, topic: str) -> None:
         subscription = self.forwarding.pop(topic, None)
         if subscription is not None:
-            self.destroy_subscription(subscription)
+            self.side.destroy_subscription(subscription)
 
     def _sync_scene(self, watched: bool) -> None:
         if watched and not self.scene_subscriptions:
             self.scene_subscriptions = [
-                self.create_subscription(JointState, 'joint_states', self._on_joints, 10),
-                self.create_subscription(Odometry, 'mock/odometry', self._on_odometry, 10)]
+                (self.side.create_subscription(kind, topic, lambda _: None, QUEUE_DEPTH),
+                 handler) for kind, topic, handler in (
+                    (JointState, 'joint_states', self._on_joints),
+                    (Odometry, 'mock/odometry', self._on_odometry))]
         elif not watched:
-            for subscription in self.scene_subscriptions:
-                self.destroy_subscription(subscription)
+            for subscription, _ in self.scene_subscriptions:
+                self.side.destroy_subscription(subscription)
             self.scene_subscriptions = []
 
     def _on_joints(self, message: JointState) -> None:
@@ -269,6 +287,7 @@ class FoxgloveServer(Node):
 
     def finish(self) -> None:
         self.view.stop()
+        self.side.destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

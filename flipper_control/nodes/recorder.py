@@ -4,6 +4,7 @@ from dataclasses import dataclass
 import sys
 import time
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from flipper_control.bag.errors import BagError
@@ -13,9 +14,11 @@ from flipper_control.bag.writer import BagWriter
 from flipper_control.nodes.common import (
     ConfigurationError,
     describe,
+    polled_node,
     qos_for,
     read_parameters,
     run_node,
+    take_all,
 )
 
 QUEUE_DEPTH = 1000
@@ -33,6 +36,7 @@ class RecorderParameters:
     flush_interval_s: float
     include_hidden_topics: bool
     discovery_period_s: float
+    take_period_s: float
 
 
 class Recorder(Node):
@@ -55,6 +59,9 @@ class Recorder(Node):
             '`ros2 bag record --include-hidden-topics`', True))
         self.declare_parameter('discovery_period_s', 1.0, describe(
             'how often to look for new topics', True, float_range=(0.1, 60.0)))
+        self.declare_parameter('take_period_s', 0.05, describe(
+            'how often to take what arrived (one wake-up for all topics; messages keep '
+            'their arrival time)', True, float_range=(0.001, 0.5)))
         self.params = read_parameters(self, RecorderParameters)
         wanted = [t for t in self.params.topics if t]
         self.wanted = {t if t.startswith('/') else '/' + t for t in wanted} or None
@@ -71,6 +78,9 @@ class Recorder(Node):
         self.skipped: set[str] = set()
         self.subscriptions_by_topic = {}
         self.get_logger().info(f'recording to {self.writer.folder.resolve()}')
+        self.side = polled_node(self)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)   # runs without /clock too
+        self.create_timer(self.params.take_period_s, self._take, clock=steady)
         self.create_timer(self.params.discovery_period_s, self._discover)
         self.create_timer(self.params.flush_interval_s, self.writer.flush)
         self._discover()
@@ -110,32 +120,33 @@ class Recorder(Node):
         counter = self.counters.setdefault(topic, TopicCounter())
         counter.saw_publishers(info.endpoint_gid for info in publishers)
 
-        def record(data: bytes, info: dict) -> None:
-            counter.saw(info.get('publication_sequence_number'))
-            self.writer.write(topic, data, self.get_clock().now().nanoseconds,
-                              info.get('source_timestamp') or None)
-            counter.written += 1
-
-        def on_message(data: bytes, info: dict) -> None:
-            record(data, info)
-            # Drain what else is queued in one go: the executor's per-message task costs
-            # more than recording the message (docs/benchmarks.md, bag_bench).
-            with subscription.handle:
-                while (taken := subscription.handle.take_message(kind, True)) is not None:
-                    record(*taken)
-
-        subscription = self.create_subscription(kind, topic, on_message,
-                                                qos_for(publishers, QUEUE_DEPTH),
-                                                raw=True)
+        subscription = self.side.create_subscription(kind, topic, lambda _: None,
+                                                     qos_for(publishers, QUEUE_DEPTH),
+                                                     raw=True)
         self.subscriptions_by_topic[topic] = subscription
         self.get_logger().info(f'recording {topic} ({type_name})')
 
+    def _take(self) -> None:
+        """Write what arrived on every topic since the last take, stamped on arrival."""
+        sim_time = self.get_parameter('use_sim_time').value
+        for topic, subscription in self.subscriptions_by_topic.items():
+            counter = self.counters[topic]
+            for data, info in take_all(subscription, raw=True):
+                counter.saw(info.get('publication_sequence_number'))
+                # The DDS arrival time (system clock); under sim time the node's clock.
+                arrival = (self.get_clock().now().nanoseconds if sim_time
+                           else info.get('received_timestamp') or time.time_ns())
+                self.writer.write(topic, data, arrival, info.get('source_timestamp') or None)
+                counter.written += 1
+
     def finish(self) -> None:
         """Write the summary and metadata, then report per topic (also on SIGINT/SIGTERM)."""
+        self._take()   # what arrived since the last take
         folder = self.writer.close()
         lines = [f'{topic}: {counter.report()}'
                  for topic, counter in sorted(self.counters.items())]
         self.get_logger().info(f'bag closed: {folder.resolve()}\n  ' + '\n  '.join(lines))
+        self.side.destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

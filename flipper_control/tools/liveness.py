@@ -9,11 +9,11 @@ import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from flipper_control.namespace import driver_status_name
+from flipper_control.nodes.common import take_all
 from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate, GaitState
 
 # Node name -> topics it publishes at >= 2 Hz in every state (docs/operating.md); relative
@@ -25,6 +25,8 @@ HEARTBEATS = {
     'estimator': (('flipper/estimate', FlipperEstimate),),
 }
 DEFAULT_STALL_TIMEOUT_S = 1.0
+POLL_S = 0.05              # how often the watch takes what arrived (a stall is >= 1 s)
+HEARTBEAT_QOS_DEPTH = 5    # only arrival matters: older messages may be dropped
 FIRST_HEARTBEAT_S = 30.0   # start-up: four rclpy imports on two cores take ~5 s
 
 
@@ -41,22 +43,26 @@ class LivenessWatch:
         self.last_heard: dict[str, float] = {}
         self.driver_problem = ''   # the driver's diagnostics message while it is ERROR
         self.driver_status = driver_status_name(namespace)
+        # Never spun: a thread takes what arrived every POLL_S (raw, undecoded; only
+        # /diagnostics is decoded), which costs far less than an executor per message.
         self.node = Node('bringup', namespace=namespace or '/')
-        for name in self.watched:
-            for topic, kind in HEARTBEATS[name]:
-                if kind is not DiagnosticArray:
-                    self.node.create_subscription(kind, topic, self._heard(name), 10)
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(self.node)
+        self.heartbeats = [(name, self.node.create_subscription(
+            kind, topic, lambda _: None, HEARTBEAT_QOS_DEPTH, raw=True))
+            for name in self.watched for topic, kind in HEARTBEATS[name]
+            if kind is not DiagnosticArray]
+        self.diagnostics = self.node.create_subscription(DiagnosticArray, '/diagnostics',
+                                                         lambda _: None, HEARTBEAT_QOS_DEPTH)
         self._thread = threading.Thread(target=self._spin, name='liveness', daemon=True)
         self._running = True
         self._thread.start()
 
-    def _heard(self, name: str):
-        def on_message(_message) -> None:
-            self.last_heard[name] = time.monotonic()
-        return on_message
+    def _poll(self) -> None:
+        now = time.monotonic()
+        for name, subscription in self.heartbeats:
+            if take_all(subscription, raw=True):
+                self.last_heard[name] = now
+        for message, _ in take_all(self.diagnostics):
+            self._on_diagnostics(message)
 
     def _on_diagnostics(self, message: DiagnosticArray) -> None:
         """Hear this robot's driver only: other robots share /diagnostics."""
@@ -68,7 +74,8 @@ class LivenessWatch:
 
     def _spin(self) -> None:
         while self._running:
-            self.executor.spin_once(timeout_sec=0.05)
+            self._poll()
+            time.sleep(POLL_S)
 
     def stalled(self) -> list[tuple[str, float]]:
         """Return the silent nodes now (see silent_nodes)."""
@@ -82,7 +89,6 @@ class LivenessWatch:
     def close(self) -> None:
         self._running = False
         self._thread.join(timeout=1.0)
-        self.executor.shutdown(timeout_sec=0.5)
         self.node.destroy_node()
 
 
