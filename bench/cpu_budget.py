@@ -127,8 +127,9 @@ def _client(folder: Path):
     return client
 
 
-def measure(tree: Path, folder: Path, args) -> dict:
+def measure(tree: Path, parent: Path, args) -> dict:
     """Run the set from a tree; return per-process figures and the driver's latency."""
+    folder = Path(tempfile.mkdtemp(prefix=f'{tree.name}_', dir=parent))   # this run's own
     bringup = start_set(tree, folder, args)
     client = None
     try:
