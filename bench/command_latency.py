@@ -14,7 +14,6 @@ processes meanwhile. The driver's CPU (user + system, % of one core) is read fro
 """
 
 import argparse
-import contextlib
 import os
 from pathlib import Path
 import signal
@@ -25,6 +24,9 @@ import threading
 import time
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from baseline import stress, worktree  # noqa: E402
 
 from flipper_control.hardware.calibration import load_calibration
 from flipper_control.hardware.mock_device import MockMaestro
@@ -106,22 +108,6 @@ class Device:
         self.port.close()
 
 
-@contextlib.contextmanager
-def baseline_tree(ref: str | None):
-    """Check ref (the baseline driver's code) out into a worktree; remove it afterwards."""
-    if not ref:
-        yield None
-        return
-    folder = Path(tempfile.mkdtemp(prefix='flipper_baseline_'))
-    subprocess.run(['git', '-C', str(ROOT), 'worktree', 'add', '--detach', str(folder), ref],
-                   check=True, capture_output=True)
-    try:
-        yield folder
-    finally:
-        subprocess.run(['git', '-C', str(ROOT), 'worktree', 'remove', '--force', str(folder)],
-                       capture_output=True)
-
-
 def start_driver(tree: Path | None, link: Path, feedback_rate: float,
                  realtime: int) -> subprocess.Popen:
     params = [f'port:={link}', 'autostart:=true', f'feedback_rate:={feedback_rate:.1f}',
@@ -150,19 +136,6 @@ def wait_ready(node, publisher, device: Device) -> None:
         time.sleep(0.1)
         if time.monotonic() > deadline:
             sys.exit('servo_driver did not come up')
-
-
-@contextlib.contextmanager
-def stress(count: int):
-    """Count CPU-bound processes for the duration."""
-    workers = [subprocess.Popen([sys.executable, '-c', 'while True: pass'],
-                                preexec_fn=normal_scheduling) for _ in range(count)]
-    try:
-        yield
-    finally:
-        for worker in workers:
-            worker.kill()
-            worker.wait()
 
 
 def main() -> None:
@@ -200,11 +173,11 @@ def main() -> None:
           f'{"sent":>6} {"lost":>5} {"p50 ms":>7} {"p99 ms":>7} {"max ms":>8} {"cpu %":>6}')
     drivers = [('new', None, prio) for prio in args.realtime]
     try:
-        with baseline_tree(args.baseline) as tree:
+        with worktree(args.baseline) as tree:
             if tree is not None:
                 drivers.insert(0, ('baseline', tree, 0))
             for count in args.stress:
-                with stress(count):
+                with stress(count, normal_scheduling):
                     for label, tree_dir, prio in drivers:
                         name = label if not prio else f'new fifo{prio}'
                         run_driver(node, publisher, device, joint, args, name, tree_dir, prio,

@@ -26,7 +26,8 @@ import time
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / 'test'))
+sys.path[:0] = [str(ROOT / 'test'), str(ROOT / 'bench')]
+from baseline import stress, worktree  # noqa: E402
 from foxglove_peer import FoxgloveClient  # noqa: E402
 
 TICK = os.sysconf('SC_CLK_TCK')
@@ -57,32 +58,6 @@ def sample(pid: int) -> tuple[float, int, int]:
     rss = next(int(line.split()[1]) for line in Path(f'/proc/{pid}/status').read_text()
                .splitlines() if line.startswith('VmRSS'))
     return (int(stat[11]) + int(stat[12])) / TICK, switches, rss
-
-
-@contextlib.contextmanager
-def worktree(ref: str):
-    """Check ref out into a temporary worktree; remove it afterwards."""
-    folder = Path(tempfile.mkdtemp(prefix='flipper_baseline_'))
-    subprocess.run(['git', '-C', str(ROOT), 'worktree', 'add', '--detach', str(folder), ref],
-                   check=True, capture_output=True)
-    try:
-        yield folder
-    finally:
-        subprocess.run(['git', '-C', str(ROOT), 'worktree', 'remove', '--force', str(folder)],
-                       capture_output=True)
-
-
-@contextlib.contextmanager
-def stress(count: int):
-    """Count CPU-bound processes for the duration."""
-    workers = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
-               for _ in range(count)]
-    try:
-        yield
-    finally:
-        for worker in workers:
-            worker.kill()
-            worker.wait()
 
 
 def params_file(tree: Path, folder: Path, rate: float) -> Path:
