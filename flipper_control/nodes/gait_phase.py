@@ -53,6 +53,7 @@ from flipper_interfaces_msgs.srv import SetGait
 # 0 = until cancelled predicts this many). About 1 ms per stroke, off the control thread.
 MAX_PREDICTED_STROKES = 20
 SWIM_RESULT_KEPT_S = 60
+STATE_HISTORY_DEPTH = 130   # 10 s of 10 Hz states and 3 phase changes per second
 
 
 @dataclass(frozen=True)
@@ -99,7 +100,10 @@ class GaitPhase(Node):
         self._twist_map = self._predictor.submit(TwistMap.build, self.geometry, self.requested,
                                                  self.limits)
         self.command_pub = self.create_publisher(FlipperCommand, 'flipper/command', 10)
-        self.state_pub = self.create_publisher(GaitState, 'flipper/gait_state', 10)
+        # Every phase change is a GaitState: a reliable reader that falls behind under load
+        # must not lose one to a short history (a PUSH lasts 0.15 s), so keep 10 s of them.
+        self.state_pub = self.create_publisher(GaitState, 'flipper/gait_state',
+                                               STATE_HISTORY_DEPTH)
         self.create_service(SetGait, 'flipper/set_gait', self._on_set_gait)
         self.create_service(Trigger, 'flipper/start', self._on_start)
         self.create_service(Trigger, 'flipper/stop', self._on_stop)
