@@ -135,7 +135,8 @@ class FoxgloveServer(Node):
         self.offered_services = [self._offered(name) for name in params.services]
         self.create_timer(params.discovery_period_s, self._discover)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(params.forward_period_s, self._forward, clock=steady)
+        self.forward_timer = self.create_timer(params.forward_period_s, self._forward,
+                                               clock=steady)
         self._discover()
         self._announce()
 
@@ -180,6 +181,7 @@ class FoxgloveServer(Node):
             self.view.add_topic(topic, types[0], latched)
         self._sync_subscriptions()
         self._sync_services()
+        self._forward(self.view.latched_topics)   # rare, kept for late clients: no timer
 
     def _sync_services(self) -> None:
         """Offer a service only while its ROS server is there: a button that can work."""
@@ -203,15 +205,25 @@ class FoxgloveServer(Node):
                     message_class(types[topic][0]), topic, lambda _: None,
                     qos_for(publishers, QUEUE_DEPTH), raw=True)
         self._sync_scene(bool(wanted & self.scene_topics))
+        watched = bool(set(self.forwarding) - self.view.latched_topics
+                       or self.scene_subscriptions)
+        if watched and self.forward_timer.is_canceled():
+            self.forward_timer.reset()
+        elif not watched:
+            self.forward_timer.cancel()   # no wake-ups while no client watches
 
-    def _forward(self) -> None:
-        """Send what arrived on every watched topic, as it came, stamped on arrival."""
+    def _forward(self, only: set[str] | None = None) -> None:
+        """Send what arrived on the watched topics (or only some), as it came, on arrival."""
         sim_time = self.get_parameter('use_sim_time').value
         for topic, subscription in list(self.forwarding.items()):
+            if only is not None and topic not in only:
+                continue
             for data, info in take_all(subscription, raw=True):
                 arrival = (self.get_clock().now().nanoseconds if sim_time
                            else info.get('received_timestamp') or time.time_ns())
                 self.view.forward(topic, data, arrival)
+        if only is not None:
+            return
         for subscription, on_message in self.scene_subscriptions:
             taken = take_all(subscription)
             if taken:

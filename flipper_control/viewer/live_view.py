@@ -126,6 +126,11 @@ class LiveView:
         with self._lock:
             return set(self._channels)
 
+    @property
+    def latched_topics(self) -> set[str]:
+        with self._lock:
+            return set(self._latched)
+
     def wanted_topics(self) -> set[str]:
         """Topics with at least one client subscribed, and latched ones (kept for late ones)."""
         with self._lock:
