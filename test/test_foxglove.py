@@ -10,7 +10,7 @@ import shutil
 from foxglove_peer import FoxgloveClient, TWIST_DEFINITION
 from geometry_msgs.msg import Twist
 import pytest
-from ros_helpers import NodeProcess, spin_until, wait_for
+from ros_helpers import executable, NodeProcess, spin_until, wait_for
 
 from flipper_control.hardware.calibration import JOINTS
 from flipper_control.tools.bringup import foxglove_address
@@ -150,3 +150,28 @@ def test_a_hostile_client_is_refused_and_counted_and_the_server_keeps_serving(li
     wait_for(lambda: 'refused so far)' in log.read_text(), 10.0, 'the refusals in the log')
     assert 'Traceback' not in log.read_text()
     assert _call(client, '/flipper/stop')['value']['success']   # still serving
+
+
+def test_a_taken_port_is_one_clear_line_and_exit_2(tmp_path):
+    import socket
+    import subprocess
+
+    with socket.socket() as taken:
+        taken.bind(('127.0.0.1', 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        result = subprocess.run([executable('foxglove_server'), '--ros-args', '-p',
+                                 f'port:={port}'], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2, result.stderr
+    assert f'cannot serve Foxglove on 127.0.0.1:{port}' in result.stderr
+    assert 'port:=' in result.stderr and 'Traceback' not in result.stderr
+
+
+def test_an_unknown_client_topic_is_a_configuration_error():
+    import subprocess
+
+    result = subprocess.run([executable('foxglove_server'), '--ros-args', '-p', 'port:=0',
+                             '-p', 'client_publish_topics:=[flipper/command]'],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert "unknown client topic or service ['flipper/command']" in result.stderr
