@@ -12,15 +12,18 @@ import math
 import shutil
 
 from nav_msgs.msg import Odometry
-import numpy as np
 import pytest
 from rclpy.action import ActionClient
 from ros_helpers import NodeProcess, spin_until, spin_until_future, wait_for_service
+from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from flipper_control.hardware.calibration import JOINTS
 from flipper_control.model.body import SwimmingBody
+from flipper_control.model.evaluate import ModelTable
 from flipper_control.model.geometry import load_geometry
-from flipper_control.model.stroke import predict_swim, STROKE_FIELDS, stroke_series, StrokeParams
+from flipper_control.model.kinematics import SIDES
+from flipper_control.model.stroke import predict_swim, STROKE_FIELDS, StrokeParams
 from flipper_control.phases import Phase
 from flipper_interfaces_msgs.action import Swim
 from flipper_interfaces_msgs.msg import GaitParams, GaitState
@@ -63,19 +66,26 @@ def _stroke_starts(states: list[GaitState]) -> dict[int, float]:
             for s in reversed(states) if s.phase == Phase.PUSH}
 
 
-def _at(odometry: list[Odometry], when: float) -> tuple[float, float]:
-    """Position x (m) and speed (m/s) of the mock body at a time, interpolated."""
-    times = [_seconds(m.header.stamp) for m in odometry]
-    x = [m.pose.pose.position.x for m in odometry]
-    v = [m.twist.twist.linear.x for m in odometry]
-    return float(np.interp(when, times, x)), float(np.interp(when, times, v))
+def _integrated(geometry, shafts: list[JointState]) -> float:
+    """Drive the model's body by the mock's reported shafts; return x (m) after the last."""
+    table, body = ModelTable(geometry, samples=257), SwimmingBody(geometry)   # the mock's
+    spread = [JOINTS.index(f'{side}_spread_servo') for side in SIDES]
+    swing = [JOINTS.index(f'{side}_swing') for side in SIDES]
+    for before, after in zip(shafts, shafts[1:]):
+        dt = _seconds(after.header.stamp) - _seconds(before.header.stamp)
+        forces = [table.scalar_forces(after.position[s], (after.position[w] - before.position[w])
+                                      / dt, 0.0)[1:] for s, w in zip(spread, swing)]
+        body.step(dt, *(thrust - drag for thrust, drag in forces))
+    return body.pose.x
 
 
-def test_the_mock_body_swims_the_distance_the_model_predicts(rehearsal, ros_node):
+def test_the_mock_body_is_the_models_body_and_the_prediction_the_model(rehearsal, ros_node):
     odometry: list[Odometry] = []
     states: list[GaitState] = []
-    ros_node.create_subscription(Odometry, 'mock/odometry', odometry.append, 100)
+    shafts: list[JointState] = []
+    ros_node.create_subscription(Odometry, 'mock/odometry', odometry.append, 500)
     ros_node.create_subscription(GaitState, 'flipper/gait_state', states.append, 100)
+    ros_node.create_subscription(JointState, 'mock/joint_states', shafts.append, 500)
     spread = math.radians(85)
     # Kept-open recovery (the spread servo never moves); a swing the servo can follow.
     stroke = StrokeParams(spread, spread, spread, swing_amplitude=0.8, push_velocity=2.0,
@@ -84,28 +94,23 @@ def test_the_mock_body_swims_the_distance_the_model_predicts(rehearsal, ros_node
         name: getattr(stroke, name) for name in STROKE_FIELDS}), odometry, states)
     assert result.strokes_completed == STROKES
     geometry = load_geometry()
+    # The action's prediction is the stroke model's, for the goal's own stroke count.
     assert result.predicted_distance == pytest.approx(
         predict_swim(geometry, stroke, STROKES).distance, rel=1e-9)
-    starts = _stroke_starts(states)
-    end = starts[STROKES] + sum(stroke.durations)
+    # The mock's body is the same model driven by its true shafts: integrated here from
+    # mock/joint_states (same stamps as mock/odometry), from the reset to the end.
+    at_rest = max(_seconds(m.header.stamp) for m in odometry
+                  if m.pose.pose.position.x == 0.0 and m.twist.twist.linear.x == 0.0)
+    end = _stroke_starts(states)[STROKES] + sum(stroke.durations)
     spin_until(ros_node, lambda: _seconds(odometry[-1].header.stamp) > end, 10.0, 'the end')
-    x1, v1 = _at(odometry, starts[2])
-    x_end, _ = _at(odometry, end)
-    # The model from the mock body's own state at the end of stroke 1.
-    series = stroke_series(geometry, stroke)
-    body = SwimmingBody(geometry)
-    body.pose.speed = v1
-    steps = np.diff(series.time, append=sum(stroke.durations))
-    for _ in range(STROKES - 1):
-        for force, dt in zip(series.net_force.sum(axis=0).tolist(), steps.tolist()):
-            body.step(dt, force / 2, force / 2)
-    print(f'strokes 2-{STROKES}: mock body {(x_end - x1) * 100:.2f} cm, model '
-          f'{body.pose.x * 100:.2f} cm; whole swim: mock {x_end * 100:.2f} cm, predicted '
-          f'{result.predicted_distance * 100:.2f} cm')
-    assert body.pose.x > 0.005
-    # The 50 ms shaft lag spreads each push over more time at a lower rate, and the force
-    # goes with the rate squared: about a quarter of the model's distance is lost here.
-    assert x_end - x1 == pytest.approx(body.pose.x, rel=0.35)
+    window = [m for m in shafts if at_rest <= _seconds(m.header.stamp) <= end]
+    swum = {_seconds(m.header.stamp): m.pose.pose.position.x for m in odometry}
+    mock = swum[_seconds(window[-1].header.stamp)]
+    integrated = _integrated(geometry, window)
+    print(f'mock body {mock * 100:.3f} cm, the model on its shafts {integrated * 100:.3f} cm, '
+          f'predicted for the commanded swing {result.predicted_distance * 100:.2f} cm')
+    assert abs(integrated) > 1e-3
+    assert mock == pytest.approx(integrated, rel=0.05, abs=2e-4)
     final = odometry[-1].pose.pose
     assert abs(final.position.y) < 1e-6 and abs(final.orientation.z) < 1e-6   # symmetric
 
