@@ -35,7 +35,7 @@ SERVO_PUSH_S = 0.8 / 5.5          # forward presets' swing clipped to the 5.5 ra
 def bringup(tmp_path_factory):
     folder = tmp_path_factory.mktemp('bringup')
     process = NodeProcess([shutil.which('bringup'), '--link', str(folder / 'maestro'),
-                           '--runs-dir', str(folder), '--no-record', '--foxglove-port', '0'])
+                           '--runs-dir', str(folder), '--no-record', '--no-foxglove'])
     yield process
     process.stop()
 
