@@ -8,6 +8,7 @@ from pathlib import Path
 import signal
 import sys
 import threading
+import time
 from typing import TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -80,6 +81,16 @@ def polled_node(node: Node) -> Node:
     """
     return Node(f'_{node.get_name()}_polled', namespace=node.get_namespace(),
                 context=node.context, start_parameter_services=False, enable_rosout=False)
+
+
+def arrival_ns(node: Node, info: dict) -> int:
+    """Return when a taken message arrived (ns).
+
+    DDS's receive time; under sim time the node clock's now (replayed bags carry their time).
+    """
+    if node.get_parameter('use_sim_time').value:
+        return node.get_clock().now().nanoseconds
+    return info.get('received_timestamp') or time.time_ns()
 
 
 def take_all(subscription, raw: bool = False) -> list[tuple]:

@@ -9,7 +9,6 @@ e-stop and gait services from Foxglove; everything else a client sends is refuse
 """
 
 from dataclasses import dataclass
-import math
 from pathlib import Path
 import sys
 import threading
@@ -27,6 +26,7 @@ from std_srvs.srv import Trigger
 from flipper_control.bag.reader import message_class
 from flipper_control.bag.recording import is_hidden
 from flipper_control.nodes.common import (
+    arrival_ns,
     ConfigurationError,
     describe,
     polled_node,
@@ -46,7 +46,7 @@ try:
         LiveViewError,
         OfferedService,
     )
-    from flipper_control.viewer.scene import RobotScene, SCENE_TOPIC
+    from flipper_control.viewer.scene import joint_positions, RobotScene, SCENE_TOPIC
 except ImportError as missing:   # foxglove-sdk is a pip package without a rosdep key
     SDK_MISSING: ImportError | None = missing
     DEFAULT_PORT = 8765
@@ -116,6 +116,7 @@ class FoxgloveServer(Node):
                 message_class(CLIENT_TOPIC_TYPES[topic]), topic, QUEUE_DEPTH)
             for topic in params.client_publish_topics}
         self.forwarding: dict = {}
+        self.topic_types: dict[str, str] = {}
         self.scene_subscriptions: list = []
         self.side = polled_node(self)
         self._last_scene = 0.0
@@ -179,9 +180,10 @@ class FoxgloveServer(Node):
             latched = bool(publishers) and all(
                 p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers)
             self.view.add_topic(topic, types[0], latched)
+            self.topic_types[topic] = types[0]
         self._sync_subscriptions()
         self._sync_services()
-        self._forward(self.view.latched_topics)   # rare, kept for late clients: no timer
+        self._forward_topics(self.view.latched_topics)   # rare, kept for late clients
 
     def _sync_services(self) -> None:
         """Offer a service only while its ROS server is there: a button that can work."""
@@ -197,12 +199,11 @@ class FoxgloveServer(Node):
         wanted = self.view.wanted_topics()
         for topic in set(self.forwarding) - wanted:
             self._unsubscribe(topic)
-        types = dict(self.get_topic_names_and_types())
         for topic in (wanted & self.view.topics) - set(self.forwarding):
             publishers = self.get_publishers_info_by_topic(topic)
-            if topic in types and publishers:
+            if publishers:
                 self.forwarding[topic] = self.side.create_subscription(
-                    message_class(types[topic][0]), topic, lambda _: None,
+                    message_class(self.topic_types[topic]), topic, lambda _: None,
                     qos_for(publishers, QUEUE_DEPTH), raw=True)
         self._sync_scene(bool(wanted & self.scene_topics))
         watched = bool(set(self.forwarding) - self.view.latched_topics
@@ -212,18 +213,16 @@ class FoxgloveServer(Node):
         elif not watched:
             self.forward_timer.cancel()   # no wake-ups while no client watches
 
-    def _forward(self, only: set[str] | None = None) -> None:
-        """Send what arrived on the watched topics (or only some), as it came, on arrival."""
-        sim_time = self.get_parameter('use_sim_time').value
-        for topic, subscription in list(self.forwarding.items()):
-            if only is not None and topic not in only:
-                continue
-            for data, info in take_all(subscription, raw=True):
-                arrival = (self.get_clock().now().nanoseconds if sim_time
-                           else info.get('received_timestamp') or time.time_ns())
-                self.view.forward(topic, data, arrival)
-        if only is not None:
-            return
+    def _forward_topics(self, topics) -> None:
+        """Send what arrived on these forwarded topics, as it came, stamped on arrival."""
+        for topic in topics:
+            subscription = self.forwarding.get(topic)
+            for data, info in take_all(subscription, raw=True) if subscription else ():
+                self.view.forward(topic, data, arrival_ns(self, info))
+
+    def _forward(self) -> None:
+        """Forward every watched topic, then the scene from the newest pose (the timer)."""
+        self._forward_topics(list(self.forwarding))
         for subscription, on_message in self.scene_subscriptions:
             taken = take_all(subscription)
             if taken:
@@ -250,20 +249,16 @@ class FoxgloveServer(Node):
         now = time.monotonic()
         if now - self._last_scene < 1.0 / self.params.scene_rate_hz:
             return
-        positions = {name: value for name, value in zip(message.name, message.position)
-                     if math.isfinite(value)}
+        positions = joint_positions(message)
         self._last_scene = now
         stamp = self.get_clock().now().nanoseconds
         self.view.transforms.log(self.scene.transforms(positions, stamp), log_time=stamp)
         self.view.membrane.log(self.scene.membrane(positions, stamp), log_time=stamp)
 
     def _on_odometry(self, message: Odometry) -> None:
-        pose = message.pose.pose
         stamp = self.get_clock().now().nanoseconds
-        self.view.transforms.log(self.scene.body_transform(
-            (pose.position.x, pose.position.y, pose.position.z),
-            (pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w),
-            stamp), log_time=stamp)
+        self.view.transforms.log(self.scene.body_transform(message.pose.pose, stamp),
+                                 log_time=stamp)
 
     # Foxglove -> graph (called on the SDK's threads).
     def _on_client_message(self, topic: str, type_name: str, data: bytes) -> None:

@@ -12,6 +12,7 @@ from flipper_control.bag.reader import message_class
 from flipper_control.bag.recording import is_hidden, offered_qos, TopicCounter
 from flipper_control.bag.writer import BagWriter
 from flipper_control.nodes.common import (
+    arrival_ns,
     ConfigurationError,
     describe,
     polled_node,
@@ -128,15 +129,12 @@ class Recorder(Node):
 
     def _take(self) -> None:
         """Write what arrived on every topic since the last take, stamped on arrival."""
-        sim_time = self.get_parameter('use_sim_time').value
         for topic, subscription in self.subscriptions_by_topic.items():
             counter = self.counters[topic]
             for data, info in take_all(subscription, raw=True):
                 counter.saw(info.get('publication_sequence_number'))
-                # The DDS arrival time (system clock); under sim time the node's clock.
-                arrival = (self.get_clock().now().nanoseconds if sim_time
-                           else info.get('received_timestamp') or time.time_ns())
-                self.writer.write(topic, data, arrival, info.get('source_timestamp') or None)
+                self.writer.write(topic, data, arrival_ns(self, info),
+                                  info.get('source_timestamp') or None)
                 counter.written += 1
 
     def finish(self) -> None:

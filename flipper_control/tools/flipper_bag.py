@@ -3,7 +3,6 @@
 import argparse
 from collections import defaultdict
 import csv
-import math
 from pathlib import Path
 import sys
 
@@ -16,7 +15,7 @@ from flipper_control.bag.errors import BagError
 from flipper_control.bag.reader import BagReader, message_class, ros_messages
 from flipper_control.robot.description import BASE_FRAME, urdf_file
 from flipper_control.tools.estimate_rows import estimate_row, plot_estimates
-from flipper_control.viewer.scene import RobotScene, SCENE_TOPIC
+from flipper_control.viewer.scene import joint_positions, RobotScene, SCENE_TOPIC
 
 GAP_FACTOR = 5.0   # a gap is an interval over 5x the topic's median period
 PROGRESS_EVERY = 20000
@@ -141,13 +140,10 @@ class _Transforms:
 
     def of(self, decoded, stamp_ns: int):
         if hasattr(decoded, 'child_frame_id'):   # nav_msgs/Odometry: world -> base_link
-            pose = decoded.pose.pose
-            return self._scene(decoded.child_frame_id).body_transform(
-                (pose.position.x, pose.position.y, pose.position.z),
-                (pose.orientation.x, pose.orientation.y, pose.orientation.z,
-                 pose.orientation.w), stamp_ns)
-        positions = {n: p for n, p in zip(decoded.name, decoded.position) if math.isfinite(p)}
-        return self._scene(decoded.header.frame_id).transforms(positions, stamp_ns)
+            return self._scene(decoded.child_frame_id).body_transform(decoded.pose.pose,
+                                                                      stamp_ns)
+        return self._scene(decoded.header.frame_id).transforms(joint_positions(decoded),
+                                                                stamp_ns)
 
 
 def foxglove_copy(path: str, out: str) -> int:

@@ -7,6 +7,7 @@ as triangles between the toe pivot and neighbouring toe tips, one list per flipp
 """
 
 from collections.abc import Mapping
+import math
 
 from foxglove.messages import (
     Color,
@@ -63,10 +64,11 @@ class RobotScene:
             _transform(self.frame_id(t.parent), self.frame_id(t.child), t.translation,
                        t.rotation, stamp) for t in self.tree.transforms(positions)])
 
-    def body_transform(self, translation, quaternion, stamp_ns: int) -> FrameTransforms:
-        """Return world -> base_link: the body's pose (the mock's odometry), xyz and xyzw."""
+    def body_transform(self, pose, stamp_ns: int) -> FrameTransforms:
+        """Return world -> base_link from a geometry_msgs/Pose (the mock's odometry)."""
+        p, q = pose.position, pose.orientation
         return FrameTransforms(transforms=[_transform(
-            WORLD_FRAME, self.frame_id(BASE_FRAME), translation, quaternion,
+            WORLD_FRAME, self.frame_id(BASE_FRAME), (p.x, p.y, p.z), (q.x, q.y, q.z, q.w),
             timestamp(stamp_ns))])
 
     def membrane(self, positions: Mapping[str, float], stamp_ns: int) -> SceneUpdate:
@@ -85,6 +87,12 @@ class RobotScene:
                 id=f'{side}_membrane', frame_locked=True,
                 triangles=[TriangleListPrimitive(points=points, color=MEMBRANE_COLOR)]))
         return SceneUpdate(entities=entities)
+
+
+def joint_positions(joint_state) -> dict[str, float]:
+    """Name -> angle (rad) of a sensor_msgs/JointState; NaN (no pulses) left out."""
+    return {name: value for name, value in zip(joint_state.name, joint_state.position)
+            if math.isfinite(value)}
 
 
 def _point(vector) -> Point3:
