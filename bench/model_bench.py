@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from flipper_control.model.estimate import estimate_pair
+from flipper_control.model.estimate import estimate_pair, table_estimate_pair
 from flipper_control.model.evaluate import evaluate, ModelTable
 from flipper_control.model.geometry import load_geometry
 from flipper_control.model.membrane import membrane_state
@@ -92,6 +92,15 @@ def main() -> None:
           'command period')
     print(f'  p50 {np.median(pair):.3f} ms  p99 {np.percentile(pair, 99):.3f} ms  '
           f'({20 / np.median(pair):.0f}x under the period)')
+    tabled = []
+    for theta in points[:2000]:
+        start = time.perf_counter()
+        table_estimate_pair(table, (theta, theta / 2), (5.0, -2.0), 0.1)
+        tabled.append(time.perf_counter() - start)
+    tabled = np.array(tabled) * 1e3
+    print("the same on the table (table_estimate_pair, the estimator's default)")
+    print(f'  p50 {np.median(tabled) * 1e3:.1f} us  p99 {np.percentile(tabled, 99) * 1e3:.1f} us'
+          f'  ({np.median(pair) / np.median(tabled):.0f}x faster than estimate_pair)')
 
     check = thetas[:200000]
     exact_point = evaluate(geometry, check, 20.0, 0.1)

@@ -36,7 +36,7 @@
 /**/estimator:
   ros__parameters:
     geometry_file: ''               # '' = config/flipper_geometry.yaml of the package
-    exact_model: false              # true: the exact model per message (0.5 ms), not its table (13 us)
+    exact_model: false              # true: the exact model per message (0.5 ms), not its table (11 us)
 
 /**/foxglove_server:
   ros__parameters:

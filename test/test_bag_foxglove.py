@@ -128,3 +128,10 @@ def test_an_existing_output_is_not_overwritten(tmp_path, capsys):
                         str(tmp_path / 'copy.mcap')]) == 2
     assert 'exists' in capsys.readouterr().err
     assert (tmp_path / 'copy.mcap').read_text() == 'keep me'
+
+
+def test_an_output_in_a_missing_folder_is_one_line(tmp_path, capsys):
+    _bag(tmp_path / 'bag')
+    assert flipper_bag(['foxglove', str(tmp_path / 'bag'), '--out',
+                        str(tmp_path / 'no' / 'copy.mcap')]) == 2
+    assert 'does not exist' in capsys.readouterr().err

@@ -107,3 +107,14 @@ def test_a_bad_urdf_is_a_clear_error(text, message):
 def test_a_pivot_offset_is_refused_rather_than_drawn_wrong():
     with pytest.raises(DescriptionError, match='pivot_offset_m=0.005'):
         robot_urdf(GEOMETRY.with_pivot_offset(0.005))
+
+
+def test_an_unwritable_urdf_or_layout_output_is_one_line(tmp_path, capsys):
+    from flipper_control.tools.model_cli import main as flipper_model
+    from flipper_control.viewer.layout import main as layout
+
+    missing = tmp_path / 'no' / 'file'
+    assert flipper_model(['urdf', '--out', str(missing)]) == 2
+    assert layout(['--out', str(missing)]) == 2
+    err = capsys.readouterr().err
+    assert err.count(f'cannot write {missing}: No such file or directory') == 2

@@ -50,7 +50,7 @@ class Estimator(Node):
             True))
         self.declare_parameter('exact_model', False, describe(
             'evaluate the model exactly per message (0.5 ms) instead of on its table '
-            '(13 us; interpolation error in docs/model.md)', True))
+            '(11 us; interpolation error in docs/model.md)', True))
         self.declare_parameter('take_period_s', 0.02, describe(
             'how often to take the commands and joint states that arrived (one wake-up for '
             'both streams; each still gets its estimate, stamped as its input)', True,

@@ -163,6 +163,8 @@ def foxglove_copy(path: str, out: str) -> int:
     urdf = urdf_file().read_text()
     sources = {source: target for source, target in _scene_topics(topics).items()
                if target not in topics}
+    if not Path(out).parent.is_dir():
+        raise BagError(f'{out}: folder {Path(out).parent} does not exist')
     context, transforms = foxglove.Context(), _Transforms(urdf)
     channels = {topic: _ros2_channel(context, topic, kind) for topic, kind in topics.items()}
     targets = {target: FrameTransformsChannel(target, context=context)

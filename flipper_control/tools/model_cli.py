@@ -158,7 +158,10 @@ def _urdf(geometry: Geometry, args: argparse.Namespace) -> None:
     except (DescriptionError, CalibrationError) as error:
         raise ModelError(str(error)) from error
     if args.out:
-        Path(args.out).write_text(text)
+        try:
+            Path(args.out).write_text(text)
+        except OSError as error:
+            raise ModelError(f'cannot write {args.out}: {error.strerror}') from error
         print(f'wrote {args.out}')
     else:
         print(text, end='')

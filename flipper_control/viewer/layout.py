@@ -108,7 +108,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--out', help='write here (default: print)')
     args = parser.parse_args(argv)
     if args.out:
-        Path(args.out).write_text(layout_json())
+        try:
+            Path(args.out).write_text(layout_json())
+        except OSError as error:
+            print(f'layout: error: cannot write {args.out}: {error.strerror}', file=sys.stderr)
+            return 2
     else:
         print(layout_json(), end='')
     return 0
