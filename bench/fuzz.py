@@ -319,7 +319,8 @@ class Rig:
         from rclpy.executors import SingleThreadedExecutor
         self.bringup = subprocess.Popen(
             [shutil.which('bringup'), '--link', str(folder / 'maestro'), '--runs-dir',
-             str(folder), '--no-record'], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+             str(folder), '--no-record', '--no-foxglove'], stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
             text=True)
         rclpy.init()
         self.node = rclpy.create_node('fuzz')

@@ -49,9 +49,12 @@ from flipper_interfaces_msgs.action import Swim
 from flipper_interfaces_msgs.msg import FlipperCommand, GaitState
 from flipper_interfaces_msgs.srv import SetGait
 
-# Strokes predicted from rest for a goal: its own count, up to this (beyond: the last pace;
-# 0 = until cancelled predicts this many). About 1 ms per stroke, off the control thread.
-MAX_PREDICTED_STROKES = 20
+# Strokes predicted from rest for a goal: its own count, as long as that is at most
+# PREDICTED_SWIM_S of swimming (beyond: the last pace), and at least MIN_PREDICTED_STROKES.
+# The prediction is Python on a 1 ms grid (about 1 ms per second of swim) sharing the GIL
+# with the control timer, so its cost is bounded by swim time, not by stroke count.
+PREDICTED_SWIM_S = 20.0
+MIN_PREDICTED_STROKES = 3
 SWIM_RESULT_KEPT_S = 60
 STATE_HISTORY_DEPTH = 130   # 10 s of 10 Hz states and 3 phase changes per second
 
@@ -255,8 +258,7 @@ class GaitPhase(Node):
             goal_handle.abort()
             return result
         prediction = self._predictor.submit(predict_swim, self.geometry, gait,
-                                            min(goal.strokes or MAX_PREDICTED_STROKES,
-                                                MAX_PREDICTED_STROKES))
+                                            _predicted_strokes(gait, goal.strokes))
         cancelling = False
         while True:
             self._wakeup = Future() if self._wakeup.done() else self._wakeup
@@ -314,6 +316,12 @@ class GaitPhase(Node):
         state.header.stamp = self.get_clock().now().to_msg()
         state.header.frame_id = self.base_frame
         self.state_pub.publish(state)
+
+
+def _predicted_strokes(gait, strokes: int) -> int:
+    """How many strokes to predict from rest for a goal of strokes (0 = until cancelled)."""
+    affordable = max(MIN_PREDICTED_STROKES, int(PREDICTED_SWIM_S / sum(gait.durations)))
+    return min(strokes, affordable) if strokes else affordable
 
 
 def main(args: list[str] | None = None) -> int:
