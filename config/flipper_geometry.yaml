@@ -10,7 +10,8 @@ gear_ratio: 1.5625      # 2-stage / 1-stage teeth: toes b and e turn servo/1.562
 pivot_offset_m: 0.0     # L1 (O2B = O3B); not given by the paper; see docs/model.md
 servo_range_rad: [0.0, 1.5707963267948966]   # servo output 0..90 deg
 flipper_width_m: 0.14   # D, maximum flipper width (Reynolds number)
-swing_radius_m: 0.02    # r_omega: UM = omega * r_omega (from section 5.2, flagged)
+swing_radius_m: 0.09    # r_omega: UM = omega * r_omega, from the CFD of section 5.2 and
+                        # appendix 4 (docs/model.md, "H2"); not fitted to the swims
 
 membrane:
   # 3rd-order incompressible Ogden model (eqs. 16-19); mu in Pa (paper: 0.45, read as MPa)
@@ -34,6 +35,8 @@ water:
   reynolds_limit: 200000.0
   force_form: paper             # paper: CD rho S U|U| (no 1/2); textbook: 1/2 CD rho S U|U|
   incidence_angle_rad: 1.5707963267948966   # gamma, flow normal to the flipper surface
+  flow_form: relative           # relative: forces from UM - Va (the CFD's zero at Va = UM);
+                                # literal: eqs. 21-23 as printed (thrust from UM alone)
 
 body:                            # simple body model of the stroke model (not in the paper)
   mass_kg: 1.5
@@ -43,9 +46,12 @@ body:                            # simple body model of the stroke model (not in
   flipper_lateral_offset_m: 0.07   # flipper force line from the body axis (yaw moment arm)
   yaw_damping_nms_per_rad: 0.02    # yaw rate = mean yaw moment / yaw damping
 
-flipper_types:                   # parameters of the comparison flippers (not from the paper)
-  passive_folding:
-    open_time_constant_s: 0.05   # drag unfolds it at the start of the push
-    fold_time_constant_s: 0.08   # drag folds it during recovery
-  passive_spring:
-    spring_force_n: 0.3          # spring holding it open; drag above this closes it
+flipper_types:                   # the paper's comparison flippers (section 6.2; docs/model.md "S2")
+  passive_folding:               # folds in recovery when drag beats the folding force
+    holding_force_n: 0.01
+    open_time_constant_s: 0.02   # the water opens it in the push
+    close_time_constant_s: 0.05  # drag folds it in the recovery
+  passive_spring:                # a spring holds it open; drag must beat it to close it
+    holding_force_n: 0.02
+    open_time_constant_s: 0.02
+    close_time_constant_s: 0.05

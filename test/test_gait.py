@@ -118,7 +118,7 @@ def test_presets_load_with_units():
     turn = presets['turn_left_85']
     assert turn.right_spread > turn.left_spread
     assert {'forward_35', 'forward_85', 'turn_left_65', 'flow_45', 'flow_145',
-            'slow_recovery'} <= set(presets)
+            'kept_open_145'} <= set(presets)
 
 
 @pytest.mark.parametrize(('value', 'expected'), [
@@ -216,13 +216,14 @@ def test_unknown_preset_lists_the_known_ones():
 
 def test_water_faster_than_the_swing_raises_push_and_widens_spread():
     geometry = load_geometry()
-    gait = SWIM.with_values(push_velocity=4.0)            # UM = 0.08 m/s
-    same, note = adapt_to_current(gait, 0.05, geometry, LIMITS)
+    gait = SWIM.with_values(push_velocity=4.0)
+    um = 4.0 * geometry.swing_radius
+    same, note = adapt_to_current(gait, 0.9 * um, geometry, LIMITS)
     assert same == gait and note == ''
-    faster, note = adapt_to_current(gait, 0.09, geometry, LIMITS)
-    assert faster.push_velocity == pytest.approx(1.2 * 0.09 / 0.02)
+    faster, note = adapt_to_current(gait, 1.1 * um, geometry, LIMITS)
+    assert faster.push_velocity == pytest.approx(1.2 * 1.1 * 4.0)
     assert faster.left_spread == gait.left_spread and 'UM' in note
-    widened, note = adapt_to_current(gait, 0.3, geometry, LIMITS)
+    widened, note = adapt_to_current(gait, 2 * um, geometry, LIMITS)
     assert widened.push_velocity == LIMITS.max_swing_velocity
     assert widened.left_spread == pytest.approx(FLOW_SPREAD) and 'widened' in note
 
@@ -232,9 +233,9 @@ def test_twist_maps_through_the_model():
     base = SWIM.with_values(left_spread=2.0, right_spread=2.0)
     twist = TwistMap.build(geometry, base, LIMITS)
     assert twist.gait_for(base, 0.0, 0.0).mode == MODE_STOP
-    slow, fast = twist.gait_for(base, 0.005, 0.0), twist.gait_for(base, 0.02, 0.0)
+    slow, fast = twist.gait_for(base, 0.05, 0.0), twist.gait_for(base, 0.2, 0.0)
     assert slow.push_velocity < fast.push_velocity <= LIMITS.max_swing_velocity
-    left_turn = twist.gait_for(base, 0.01, 0.02)
+    left_turn = twist.gait_for(base, 0.1, 0.2)
     assert left_turn.right_spread > left_turn.left_spread
-    right_turn = twist.gait_for(base, 0.01, -0.02)
+    right_turn = twist.gait_for(base, 0.1, -0.2)
     assert right_turn.left_spread > right_turn.right_spread

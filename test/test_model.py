@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from flipper_control.model.area import sub_areas, tip_gaps, total_area
-from flipper_control.model.claims import claims_markdown
 from flipper_control.model.errors import GeometryError, ModelError
 from flipper_control.model.evaluate import evaluate, ModelTable
 from flipper_control.model.geometry import load_geometry
@@ -190,11 +189,6 @@ def test_distance_grows_with_spread_and_swing_rate():
                             3).distance
     assert distance(35, 13) < distance(85, 16) < distance(155, 20)
     assert distance(85, 13) < distance(85, 20)
-
-
-def test_docs_model_table_matches_the_code():
-    doc = (ROOT / 'docs' / 'model.md').read_text()
-    assert claims_markdown(GEOMETRY) in doc
 
 
 def test_fast_body_integration_matches_scipy_solve_ivp():

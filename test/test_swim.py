@@ -148,7 +148,7 @@ def test_turning_sends_asymmetric_spreads_to_the_right_channels(swimmer):
 def test_cmd_vel_turns_and_zero_twist_stops(swimmer):
     publisher = swimmer.node.create_publisher(Twist, 'cmd_vel', 10)
     twist = Twist()
-    twist.linear.x, twist.angular.z = 0.02, 0.02
+    twist.linear.x, twist.angular.z = 0.1, 0.2
     spin_until(swimmer.node, lambda: publisher.publish(twist) or (
         swimmer.states and swimmer.states[-1].mode == GaitParams.MODE_SWIM
         and swimmer.states[-1].params.right_spread > swimmer.states[-1].params.left_spread),
@@ -161,7 +161,7 @@ def test_water_current_raises_push_velocity_and_widens_spread(swimmer):
     assert swimmer.call(GaitParams(mode=GaitParams.MODE_SWIM, preset='flow_45')).success
     water = swimmer.node.create_publisher(Vector3Stamped, 'water_current', 10)
     current = Vector3Stamped()
-    current.vector.x = -0.3            # 0.3 m/s toward -x, faster than UM = 0.11 m/s
+    current.vector.x = -1.0            # 1 m/s toward -x, faster than UM = 5.5 x 0.09 m/s
     spin_until(swimmer.node, lambda: water.publish(current) or swimmer.states[
         -1].params.left_spread >= math.radians(144), 10.0, 'water_current to widen the spread')
     assert swimmer.states[-1].params.push_velocity == pytest.approx(5.5)

@@ -3,8 +3,10 @@
 One body model for the prediction (model/stroke.predict_swim integrates a stroke's force
 series) and for the mock's simulated pose (nodes/mock_hardware steps it from the simulated
 servo shafts), so the two can only differ by what the servos really did:
-  (m + m_added) dv/dt = F - c v|v|,  c = 1/2 rho CD A     (forward, body frame)
-  yaw rate = yaw moment / yaw damping                      (+ turns left)
+  (m + m_added) dv/dt = F - c w|w|,  w = v + Va,  c = 1/2 rho CD A   (forward, body frame)
+  yaw rate = yaw moment / yaw damping                                  (+ turns left)
+v is the speed over ground and w the speed through the water: a current Va (toward -x, the
+model's incident flow) drags the body backward as it does the flippers.
 """
 
 from dataclasses import dataclass
@@ -19,9 +21,15 @@ def body_drag_coefficient(geometry: Geometry) -> float:
     return 0.5 * geometry.water.density_kg_m3 * body.drag_coefficient * body.frontal_area_m2
 
 
-def velocity_step(velocity: float, force: float, dt: float, mass: float, drag: float) -> float:
-    """Semi-implicit Euler: the drag term taken implicitly, stable for any step (m/s)."""
-    return (velocity + force * dt / mass) / (1.0 + drag * abs(velocity) * dt / mass)
+def velocity_step(velocity: float, force: float, dt: float, mass: float, drag: float,
+                  water_speed: float = 0.0) -> float:
+    """Return the speed over ground (m/s) after dt.
+
+    Semi-implicit Euler on the speed through the water, the drag term taken implicitly:
+    stable for any step.
+    """
+    through = velocity + water_speed
+    return (through + force * dt / mass) / (1.0 + drag * abs(through) * dt / mass) - water_speed
 
 
 @dataclass
@@ -46,11 +54,12 @@ class SwimmingBody:
         self.yaw_damping = body.yaw_damping_nms_per_rad
         self.pose = BodyPose()
 
-    def step(self, dt: float, left_net_force: float, right_net_force: float) -> BodyPose:
-        """Advance dt seconds under the two flippers' net forward forces (N)."""
+    def step(self, dt: float, left_net_force: float, right_net_force: float,
+             water_speed: float = 0.0) -> BodyPose:
+        """Advance dt seconds under the two flippers' net forward forces (N) in a current Va."""
         pose = self.pose
         pose.speed = velocity_step(pose.speed, left_net_force + right_net_force, dt,
-                                   self.mass, self.drag)
+                                   self.mass, self.drag, water_speed)
         pose.yaw_rate = (right_net_force - left_net_force) * self.arm / self.yaw_damping
         pose.yaw += pose.yaw_rate * dt
         pose.x += pose.speed * math.cos(pose.yaw) * dt

@@ -19,6 +19,7 @@ from flipper_control.model.hydro import (
     hydrodynamics,
     MAX_SWING_RATE_RAD_S,
     MAX_WATER_SPEED_M_S,
+    point_flow_speeds,
 )
 from flipper_control.model.kinematics import (
     checked_servo,
@@ -124,12 +125,12 @@ class ModelTable:
         """(UM, thrust, drag, Re) of hydro.hydrodynamics, for one point in plain floats."""
         geometry = self.geometry
         um = omega * geometry.swing_radius
-        uw = water_speed - um if water_speed >= um else 0.0
+        thrust_speed, drag_speed = point_flow_speeds(geometry.water.flow_form, um, water_speed)
         re = self._re_scale * max(abs(um), abs(water_speed))
         scale = self._force_scale * float(drag_coefficient(geometry, np.float64(re))) * area \
             if re >= geometry.water.reynolds_limit else \
             self._force_scale * geometry.water.drag_coefficient * area
-        return um, scale * um * abs(um), scale * uw * abs(uw), re
+        return um, scale * thrust_speed**2, scale * drag_speed**2, re
 
     def scalar_forces(self, servo_angle: float, omega: float,
                       water_speed: float = 0.0) -> tuple[float, float, float]:

@@ -29,6 +29,7 @@ class Water:
     reynolds_limit: float
     force_form: str
     incidence_angle_rad: float
+    flow_form: str
 
     @property
     def force_factor(self) -> float:

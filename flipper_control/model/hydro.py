@@ -1,8 +1,8 @@
 """Hydrodynamics of a flipper (section 4, eqs. 21-24).
 
-  Fd = k CD rho S sin(gamma) Uw |Uw|,   FM = k CD rho S sin(gamma) UM |UM|
-  UM = omega * r_omega;  Uw = Va - UM when Va >= UM, else 0;  Re = rho U D / zeta
-k = 1 as printed (force_form 'paper') or 1/2 (force_form 'textbook').
+  Fd = k CD rho S sin(gamma) Uw^2,   FM = k CD rho S sin(gamma) Ut^2,   UM = omega * r_omega
+k = 1 as printed (force_form 'paper') or 1/2 (force_form 'textbook'). The speeds Ut (thrust)
+and Uw (drag) depend on water.flow_form (flow_speeds); Re = rho U D / zeta.
 """
 
 import math
@@ -16,6 +16,7 @@ from flipper_control.model.geometry import Geometry
 
 MAX_SWING_RATE_RAD_S = 200.0
 MAX_WATER_SPEED_M_S = 20.0
+FLOW_FORMS = ('relative', 'literal')
 
 
 class Hydro(NamedTuple):
@@ -42,6 +43,30 @@ def swing_speed(geometry: Geometry, omega: ArrayLike) -> NDArray:
     return rate * geometry.swing_radius
 
 
+def flow_speeds(flow_form: str, um: NDArray, va: NDArray) -> tuple[NDArray, NDArray]:
+    """(Ut, Uw) >= 0 (m/s): the speeds of eq. 21's thrust and drag for swing UM in water Va.
+
+    relative (default): the flipper's speed through the water, u = UM - Va, pushes forward
+      while u > 0 and drags backward while u < 0, so the net force is zero at Va = UM as the
+      paper's CFD (fig. 15c, appendix 4) and fig. 20(iii) show.
+    literal: eqs. 21-23 as printed: thrust from UM alone, drag from Uw = Va - UM when
+      Va >= UM; the net push force is then zero only at Va = 2 UM.
+    In both, a recovering swing (UM < 0) gives one backward term, not a thrust and a drag.
+    """
+    if flow_form == 'relative':
+        speed = um - va
+        return np.maximum(speed, 0.0), np.maximum(-speed, 0.0)
+    return np.maximum(um, 0.0), np.where(va >= um, va - um, 0.0)
+
+
+def point_flow_speeds(flow_form: str, um: float, va: float) -> tuple[float, float]:
+    """flow_speeds for one point in plain floats (the control path's table, no numpy)."""
+    if flow_form == 'relative':
+        speed = um - va
+        return (speed, 0.0) if speed > 0.0 else (0.0, -speed)
+    return max(um, 0.0), (va - um if va >= um else 0.0)
+
+
 def reynolds(geometry: Geometry, speed: ArrayLike) -> NDArray:
     """Re = rho |U| D / zeta with D the maximum flipper width."""
     water = geometry.water
@@ -57,13 +82,16 @@ def drag_coefficient(geometry: Geometry, re: NDArray) -> NDArray:
 
 def hydrodynamics(geometry: Geometry, area: ArrayLike, omega: ArrayLike,
                   water_speed: ArrayLike = 0.0) -> Hydro:
-    """Thrust and drag (N) of one flipper of area (m^2) swung at omega in water at Va (m/s)."""
+    """Thrust and drag (N, both >= 0) of one flipper of area (m^2) at omega in water at Va (m/s).
+
+    The net forward force is thrust - drag; while recovering (omega < 0) it is all drag.
+    """
     surface = checked_array('area', area, 0.0, 1.0)
     va = checked_array('water_speed', water_speed, -MAX_WATER_SPEED_M_S, MAX_WATER_SPEED_M_S)
     um = swing_speed(geometry, omega)
-    uw = np.where(va >= um, va - um, 0.0)
+    thrust_speed, drag_speed = flow_speeds(geometry.water.flow_form, um, va)
     re = reynolds(geometry, np.maximum(np.abs(um), np.abs(va)))
     scale = (geometry.water.force_factor * drag_coefficient(geometry, re)
              * geometry.water.density_kg_m3 * surface
              * np.sin(geometry.water.incidence_angle_rad))
-    return Hydro(um, scale * um * np.abs(um), scale * uw * np.abs(uw), re)
+    return Hydro(um, scale * thrust_speed**2, scale * drag_speed**2, re)

@@ -1,16 +1,16 @@
 """One push / glide / recover stroke as time series, and a simple body that it moves.
 
 Per side, the swing runs at +push_velocity through swing_amplitude (PUSH), holds for
-glide_duration (GLIDE) and returns at -recover_velocity (RECOVER). The flipper force is
-the model's FM with the signed swing speed (negative while recovering: the flipper is
-dragged forward through the water) minus the incident-flow drag Fd. How the spread moves
-depends on the flipper type:
+glide_duration (GLIDE) and returns at -recover_velocity (RECOVER). The flipper's net force
+is hydro's thrust - drag with the signed swing speed: while recovering it is one backward
+drag term. How the spread moves depends on the flipper type:
   active           open spread in PUSH, closed spread in GLIDE and RECOVER (commanded)
   fixed            the open spread always (it cannot close)
-  passive_folding  water unfolds it in PUSH (time constant open_time_constant_s) and folds
-                   it in RECOVER (fold_time_constant_s); GLIDE holds it
-  passive_spring   a spring holds it open; in RECOVER drag beyond spring_force_n closes it
-                   in proportion: spread = closed + (open - closed) min(1, F_spring / F_drag)
+  passive_folding  the water opens it in PUSH; in RECOVER drag folds it against
+                   holding_force_n (the folding force) down to where they balance
+                   (closing_spread); GLIDE holds it
+  passive_spring   as passive_folding, the spring's force holding it open; in GLIDE the
+                   spring reopens it
 The body (mass + added mass, quadratic body drag) integrates the summed force;
 the yaw rate is the mean yaw moment over the yaw damping (docs/model.md, "stroke model").
 """
@@ -134,22 +134,60 @@ def _relax(start: float, target: float, elapsed: NDArray, tau: float) -> NDArray
     return target + (start - target) * np.exp(-elapsed / tau)
 
 
-def _spread_series(geometry: Geometry, flipper_type: str, open_spread: float, closed: float,
-                   phase: NDArray, elapsed: NDArray, recover_force_open: float) -> NDArray:
-    push, recover = phase == Phase.PUSH, phase == Phase.RECOVER
+def _passive_spread(flipper: dict, open_spread: float, closed: float, phase: NDArray,
+                    elapsed: NDArray, durations: tuple[float, ...], recover_target: float,
+                    glide_reopens: bool) -> NDArray:
+    """Spread of a passive flipper: first-order moves toward each phase's target.
+
+    PUSH: the water opens it (open_time_constant_s). RECOVER: drag closes it to
+    recover_target (close_time_constant_s). GLIDE: a spring reopens it; a folding flipper
+    holds. Two passes over the stroke so that it starts where it ends (repeated strokes).
+    """
+    moves = {Phase.PUSH: (open_spread, flipper['open_time_constant_s']),
+             Phase.GLIDE: (open_spread, flipper['open_time_constant_s']) if glide_reopens
+             else None,
+             Phase.RECOVER: (recover_target, flipper['close_time_constant_s'])}
+    spread, start = np.empty(phase.shape), closed
+    for _ in range(2):
+        for swim_phase, duration in zip(SWIMMING, durations):
+            in_phase = phase == swim_phase
+            if moves[swim_phase] is None:
+                spread[in_phase] = start
+                continue
+            target, tau = moves[swim_phase]
+            spread[in_phase] = _relax(start, target, elapsed[in_phase], tau)
+            start = float(_relax(start, target, np.array(duration), tau))
+    return spread
+
+
+def closing_spread(geometry: Geometry, open_spread: float, closed: float, drag_open: float,
+                   holding_force: float) -> float:
+    """Total spread (rad) where the recovery drag on the flipper equals the force holding it.
+
+    Drag scales with area at a given swing, so the flipper closes until drag_open (N, on the
+    open flipper) times area / open area falls to holding_force (N); it stays open if the
+    drag never beats that force.
+    """
+    if drag_open <= holding_force:
+        return open_spread
+    grid = np.linspace(closed, open_spread, 257)
+    area = total_area(geometry, servo_from_spread(geometry, grid))
+    return float(np.interp(holding_force / drag_open * area[-1], area, grid))
+
+
+def _spread_series(geometry: Geometry, flipper_type: str, params: StrokeParams,
+                   open_spread: float, phase: NDArray, elapsed: NDArray,
+                   recover_drag_open: float) -> NDArray:
+    closed = params.closed_spread
     if flipper_type == 'active':
-        return np.where(push, open_spread, closed)
+        return np.where(phase == Phase.PUSH, open_spread, closed)
     if flipper_type == 'fixed':
         return np.full(phase.shape, open_spread)
-    if flipper_type == 'passive_spring':
-        spring = geometry.flipper_types['passive_spring']['spring_force_n']
-        closing = min(1.0, spring / recover_force_open) if recover_force_open > 0 else 1.0
-        return np.where(recover, closed + (open_spread - closed) * closing, open_spread)
-    times = geometry.flipper_types['passive_folding']
-    opened = _relax(closed, open_spread, elapsed, times['open_time_constant_s'])
-    push_end = float(opened[push][-1]) if push.any() else closed
-    folded = _relax(push_end, closed, elapsed, times['fold_time_constant_s'])
-    return np.where(push, opened, np.where(recover, folded, push_end))
+    flipper = geometry.flipper_types[flipper_type]
+    target = closing_spread(geometry, open_spread, closed, recover_drag_open,
+                            flipper['holding_force_n'])
+    return _passive_spread(flipper, open_spread, closed, phase, elapsed, params.durations,
+                           target, glide_reopens=flipper_type == 'passive_spring')
 
 
 def stroke_series(geometry: Geometry, params: StrokeParams, flipper_type: str = 'active',
@@ -164,9 +202,10 @@ def stroke_series(geometry: Geometry, params: StrokeParams, flipper_type: str = 
     rows = []
     for open_spread in (params.left_spread, params.right_spread):
         open_area = total_area(geometry, servo_from_spread(geometry, open_spread))
-        recover_force = float(hydrodynamics(geometry, open_area, params.recover_velocity).thrust)
-        spread = _spread_series(geometry, flipper_type, open_spread, params.closed_spread,
-                                phase, elapsed, recover_force)
+        recover_drag = float(hydrodynamics(geometry, open_area, -params.recover_velocity,
+                                           water_speed).drag)
+        spread = _spread_series(geometry, flipper_type, params, open_spread, phase, elapsed,
+                                recover_drag)
         area = total_area(geometry, servo_from_spread(geometry, spread))
         hydro = hydrodynamics(geometry, area, omega, water_speed)
         rows.append((spread, area, hydro.thrust, hydro.drag))
@@ -193,23 +232,29 @@ class SwimPrediction:
         return self.stroke_positions[-1] + (strokes - predicted) * self.distance_last_stroke
 
 
-def body_positions(force: NDArray, step: NDArray, strokes: int, mass: float,
-                   body_drag: float) -> NDArray:
-    """Body position (m) at each stroke boundary, from rest, repeating one stroke's force.
+def body_track(force: NDArray, step: NDArray, strokes: int, mass: float, body_drag: float,
+               water_speed: float = 0.0) -> NDArray:
+    """Body position (m) at every sample of repeated strokes, from rest; one more at the end.
 
     model/body.velocity_step over the stroke's own time grid (1 ms). Plain floats: about
     1 ms for three strokes, where scipy's solve_ivp took 47 ms and, in a node, starved the
     control timer of the GIL. test_model checks it against solve_ivp.
     """
     velocity = position = 0.0
-    edges = [0.0]
+    track = [0.0]
     pairs = list(zip(force.tolist(), step.tolist()))
     for _ in range(strokes):
         for push, dt in pairs:
-            velocity = velocity_step(velocity, push, dt, mass, body_drag)
+            velocity = velocity_step(velocity, push, dt, mass, body_drag, water_speed)
             position += velocity * dt
-        edges.append(position)
-    return np.array(edges)
+            track.append(position)
+    return np.array(track)
+
+
+def body_positions(force: NDArray, step: NDArray, strokes: int, mass: float,
+                   body_drag: float, water_speed: float = 0.0) -> NDArray:
+    """Body position (m) at each stroke boundary, from rest (body_track's stroke edges)."""
+    return body_track(force, step, strokes, mass, body_drag, water_speed)[::len(force)]
 
 
 def predict_swim(geometry: Geometry, params: StrokeParams, strokes: int = 5,
@@ -222,7 +267,8 @@ def predict_swim(geometry: Geometry, params: StrokeParams, strokes: int = 5,
     body = geometry.body
     step = np.diff(series.time, append=period)
     position = body_positions(series.net_force.sum(axis=0), step, strokes,
-                              body.mass_kg + body.added_mass_kg, body_drag_coefficient(geometry))
+                              body.mass_kg + body.added_mass_kg, body_drag_coefficient(geometry),
+                              water_speed)
     last = float(position[-1] - position[-2])
     yaw_rate = float(np.mean(series.yaw_moment)) / body.yaw_damping_nms_per_rad
     return SwimPrediction(series.impulse, float(position[-1]), last, last / period, yaw_rate,

@@ -176,7 +176,7 @@ class MockHardware(Node):
             rate = min(max(float(rates[swing]), -MAX_SWING_RATE_RAD_S), MAX_SWING_RATE_RAD_S)
             _, thrust, drag = self._table.scalar_forces(servo, rate, self.water_speed)
             forces.append(thrust - drag)
-        return self.body.step(dt, *forces)
+        return self.body.step(dt, *forces, self.water_speed)
 
     def _reset_pose(self, request, response: Trigger.Response) -> Trigger.Response:
         """Put the simulated body back at the world origin, at rest (a new pool run)."""

@@ -10,12 +10,22 @@ import sys
 import numpy as np
 
 from flipper_control.hardware.errors import CalibrationError
+from flipper_control.model import experiments as ex
 from flipper_control.model.area import sub_areas, tip_gaps
-from flipper_control.model.claims import claims_markdown
+from flipper_control.model.claims import (
+    claims_markdown,
+    experiment_claims,
+    PAPER_CFD_CURRENT_PA,
+    PAPER_CFD_SPREAD_PA,
+    paper_claims,
+    PAPER_FLOW_CM,
+    PAPER_RECOVERY_CM,
+    sensitivity_markdown,
+)
 from flipper_control.model.errors import ModelError
 from flipper_control.model.evaluate import evaluate
 from flipper_control.model.geometry import Geometry, load_geometry
-from flipper_control.model.hydro import hydrodynamics
+from flipper_control.model.hydro import hydrodynamics, MAX_WATER_SPEED_M_S, swing_speed
 from flipper_control.model.kinematics import servo_from_spread, sub_spread_angles
 from flipper_control.model.membrane import design_stretch, elongations, initial_length_curve
 from flipper_control.model.stroke import FLIPPER_TYPES, predict_swim, stroke_series, StrokeParams
@@ -53,20 +63,47 @@ def _write_csv(path: Path, header: list[str], columns: list[np.ndarray]) -> None
         writer.writerows(np.column_stack(columns).tolist())
 
 
-def _plot(path: Path, x: np.ndarray, series: dict, xlabel: str, ylabel: str, title: str) -> None:
+# Line styles and markers that keep coinciding curves (S1 = S4, S2 = S3) apart.
+STYLES = [{'ls': '-', 'marker': None}, {'ls': '--', 'marker': 'o', 'markevery': 9},
+          {'ls': '-.', 'marker': 's', 'markevery': (4, 9)}, {'ls': ':', 'marker': '^',
+                                                             'markevery': 9, 'lw': 2.2},
+          {'ls': '--', 'marker': 'x', 'markevery': (2, 9)}, {'ls': '-.', 'marker': 'v',
+                                                             'markevery': (6, 9)}]
+
+
+def _figure():
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+    return plt, *plt.subplots(figsize=(6.4, 4.2))
 
-    figure, axes = plt.subplots(figsize=(6.4, 4.2))
-    for label, y in series.items():
-        axes.plot(x, y, label=label)
+
+def _save(plt, figure, axes, path: Path, xlabel: str, ylabel: str, title: str) -> None:
     axes.set(xlabel=xlabel, ylabel=ylabel, title=title)
     axes.grid(True, alpha=0.3)
-    axes.legend()
+    axes.legend(fontsize=8)
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)
+
+
+def _plot(path: Path, x: np.ndarray, series: dict, xlabel: str, ylabel: str, title: str) -> None:
+    plt, figure, axes = _figure()
+    for (label, y), style in zip(series.items(), STYLES * 3):
+        axes.plot(x, y, label=label, **style)
+    _save(plt, figure, axes, path, xlabel, ylabel, title)
+
+
+def _bars(path: Path, labels: list[str], series: dict, ylabel: str, title: str) -> None:
+    """Draw grouped bars: one group per label, one bar per series."""
+    plt, figure, axes = _figure()
+    width = 0.8 / len(series)
+    for k, (name, values) in enumerate(series.items()):
+        axes.bar(np.arange(len(labels)) + (k - (len(series) - 1) / 2) * width, values, width,
+                 label=name)
+    axes.set_xticks(np.arange(len(labels)), labels, fontsize=7, rotation=15)
+    axes.axhline(0.0, color='black', lw=0.6)
+    _save(plt, figure, axes, path, '', ylabel, title)
 
 
 def _curves(geometry: Geometry, args: argparse.Namespace) -> None:
@@ -98,14 +135,15 @@ def _curves(geometry: Geometry, args: argparse.Namespace) -> None:
                [spread_deg, *thrust.values()])
     _plot(out / 'fig14a_thrust.png', spread_deg, thrust, 'total spread (deg)', 'thrust FM (N)',
           f'Thrust vs spread, Va = 0 (fig. 14a, {geometry.water.force_form} form)')
-    va = np.linspace(0.0, 1.0, 101)
-    drag = {f'spread {s} deg': hydrodynamics(
-        geometry, sub_areas(geometry, math.radians(s) / 2).sum(), 10.0, va).drag
-        for s in (60, 120, 180)}
+    va = np.linspace(0.0, 1.5 * float(swing_speed(geometry, 30.0)), 121)
+    cases = [(w, s) for w in (10, 30) for s in (60, 120, 180)]
+    drag = {f'omega {w} rad/s, spread {s} deg': hydrodynamics(
+        geometry, sub_areas(geometry, math.radians(s) / 2).sum(), w, va).drag for w, s in cases}
     _write_csv(out / 'fig14b_drag.csv',
-               ['va_m_s'] + [f'drag_spread_{s}_N' for s in (60, 120, 180)], [va, *drag.values()])
+               ['va_m_s'] + [f'drag_{w}_rad_s_spread_{s}_N' for w, s in cases],
+               [va, *drag.values()])
     _plot(out / 'fig14b_drag.png', va, drag, 'water velocity Va (m/s)', 'drag Fd (N)',
-          'Drag vs water velocity, omega = 10 rad/s (fig. 14b)')
+          f'Drag vs water velocity (fig. 14b, {geometry.water.flow_form} form)')
     print(f'wrote 4 CSV and 5 PNG files to {out}')
 
 
@@ -113,13 +151,17 @@ def _compare(geometry: Geometry, args: argparse.Namespace) -> None:
     spread = math.radians(args.spread_deg)
     params = StrokeParams(spread, spread, math.radians(args.closed_deg), args.amplitude,
                           args.omega, args.recover, args.glide)
+    va = args.va
+    if not 0.0 <= va <= MAX_WATER_SPEED_M_S:   # NaN fails this too
+        raise ModelError(f'--va {va:g} must be within [0, {MAX_WATER_SPEED_M_S:g}] m/s')
     print(f'flipper types over {args.strokes} strokes: spread {args.spread_deg:g} deg, '
-          f'omega {args.omega:g} rad/s, recover {args.recover:g} rad/s')
+          f'omega {args.omega:g} rad/s, recover {args.recover:g} rad/s, Va {va:g} m/s '
+          f'({geometry.water.flow_form} form)')
     print(f'  {"type":<16} {"impulse (N*s)":>14} {"distance (m)":>13} {"per stroke (m)":>15} '
           f'{"mean area (cm^2)":>17}')
     for flipper_type in FLIPPER_TYPES:
-        prediction = predict_swim(geometry, params, args.strokes, flipper_type)
-        area = stroke_series(geometry, params, flipper_type).area.mean() * 1e4
+        prediction = predict_swim(geometry, params, args.strokes, flipper_type, va)
+        area = stroke_series(geometry, params, flipper_type, va).area.mean() * 1e4
         print(f'  {flipper_type:<16} {prediction.impulse_per_stroke:>14.5f} '
               f'{prediction.distance:>13.4f} {prediction.distance_last_stroke:>15.4f} '
               f'{area:>17.2f}')
@@ -149,7 +191,56 @@ def _membrane(geometry: Geometry, args: argparse.Namespace) -> None:
 
 
 def _claims(geometry: Geometry, args: argparse.Namespace) -> None:
-    print(claims_markdown(geometry))
+    print(claims_markdown(paper_claims(geometry)))
+
+
+def _experiment_plots(geometry: Geometry, out: Path) -> list[str]:
+    """One PNG per experiment group of section 6 and appendix 4; returns the file names."""
+    omegas = [f'{w:g} rad/s' for w in ex.SWING_RATES]
+    static = ex.static_water(geometry) * 100
+    _bars(out / 'static_water.png', omegas, {f'{s:g} deg': row for s, row in zip(
+        ex.STATIC_SPREADS_DEG, static)}, f'distance after {ex.SWIM_STROKES} strokes (cm)',
+        'Static water (section 6.1); paper: 140 cm at 155 deg, 20 rad/s')
+    _bars(out / 'turning.png', [f'{a:g} / {b:g} deg' for a, b in ex.TURNS_DEG],
+          {'model': np.degrees(ex.turning(geometry))}, 'heading change (deg, + left)',
+          f'Turning at {ex.TURN_RATE:g} rad/s (section 6.1)')
+    types = ex.flipper_types(geometry)
+    _bars(out / 'flipper_types.png', omegas, {k: v * 100 for k, v in types.items()},
+          f'distance after {ex.SWIM_STROKES} strokes (cm)', 'Flipper types at 35 deg (6.2)')
+    model = ex.flowing_water(geometry) | ex.recovery_cases(geometry)
+    paper = PAPER_FLOW_CM | PAPER_RECOVERY_CM
+    _bars(out / 'flowing_water.png', list(model), {
+        'paper': [paper[case] for case in model], 'model': [v * 100 for v in model.values()]},
+        'distance (cm)', f'Flowing water (6.3), {geometry.water.flow_form} form')
+    _experiment_cfd_plots(geometry, out)
+    return ['static_water.png', 'turning.png', 'flipper_types.png', 'flowing_water.png',
+            'cfd_spread.png', 'cfd_current.png']
+
+
+def _experiment_cfd_plots(geometry: Geometry, out: Path) -> None:
+    _plot(out / 'cfd_spread.png', np.array(ex.CFD_SPREADS_DEG), {
+        'paper CFD (back - front)': PAPER_CFD_SPREAD_PA, 'model': ex.cfd_spread_sweep(geometry)},
+        'total spread (deg)', 'pressure difference (Pa)', 'CFD, 10 rad/s (appendix 4)')
+    _plot(out / 'cfd_current.png', np.array(ex.CFD_SWEEP_VA), {
+        'paper CFD (back - front)': PAPER_CFD_CURRENT_PA,
+        'model': ex.cfd_current_sweep(geometry)}, 'water velocity Va (m/s)',
+        'pressure difference (Pa)',
+        f'CFD, 100 deg, UM {ex.CFD_SWEEP_UM:g} m/s ({geometry.water.flow_form} form)')
+
+
+def _experiments(geometry: Geometry, args: argparse.Namespace) -> None:
+    print(claims_markdown(experiment_claims(geometry)))
+    if args.sensitivity:
+        print()
+        print(sensitivity_markdown(geometry))
+    if args.out:
+        out = Path(args.out)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            names = _experiment_plots(geometry, out)
+        except OSError as error:
+            raise ModelError(f'cannot write to {args.out}: {error.strerror}') from error
+        print(f'wrote {", ".join(names)} to {out}')
 
 
 def _urdf(geometry: Geometry, args: argparse.Namespace) -> None:
@@ -189,12 +280,20 @@ def build_parser() -> argparse.ArgumentParser:
     co.add_argument('--amplitude', type=float, default=0.8, help='swing amplitude (rad)')
     co.add_argument('--glide', type=float, default=0.3, help='glide duration (s)')
     co.add_argument('--strokes', type=int, default=5, help='strokes from rest')
+    co.add_argument('--va', type=float, default=0.0,
+                    help='current against the robot (m/s, toward -x; 0 = still water)')
     co.set_defaults(run=_compare)
     me = sub.add_parser('membrane', help='the appendix-3 design table (and plot with --out)')
     me.add_argument('--out', help='folder for the CSV and PNG')
     me.set_defaults(run=_membrane)
     cl = sub.add_parser('claims', help='the docs/model.md table of paper claims')
     cl.set_defaults(run=_claims)
+    xp = sub.add_parser('experiments', help='every experiment of the paper on the model, '
+                        "the paper's values beside (and a PNG per group with --out)")
+    xp.add_argument('--out', help='folder for the PNGs')
+    xp.add_argument('--sensitivity', action='store_true',
+                    help='also each row at several swing radii r_omega')
+    xp.set_defaults(run=_experiments)
     ur = sub.add_parser('urdf', help='the robot description for this geometry (the source of '
                         'urdf/flipper_robot.urdf)')
     ur.add_argument('--out', help='write it here instead of printing it')
