@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>flipper_control</name>
-  <version>0.3.0</version>
+  <version>0.4.0</version>
   <description>
     ROS 2 nodes for a frog-inspired swimming robot with actively spreading soft flippers:
     Maestro servo driver, mock hardware, gait, flipper model, estimator and MCAP bags.

@@ -64,3 +64,52 @@ def test_bad_geometry_file_is_one_line(tmp_path):
     bad.write_text('just a string')
     result = run('--geometry', str(bad), 'eval', '--servo-deg', '10')
     assert result.returncode == 2 and str(bad) in result.stderr
+
+
+def test_experiments_print_the_documented_rows_and_draw_each_group(tmp_path):
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / 'docs' / 'model.md').read_text()
+    result = run('experiments', '--out', str(tmp_path), '--sensitivity')
+    assert result.returncode == 0, result.stderr
+    rows = [line for line in result.stdout.splitlines() if line.startswith('| ')]
+    assert len(rows) > 60 and all(row in doc for row in rows)
+    assert any('r_omega 90 mm' in row for row in rows)
+    for name in ('static_water', 'turning', 'flipper_types', 'flowing_water', 'cfd_spread',
+                 'cfd_current'):
+        assert (tmp_path / f'{name}.png').read_bytes()[:4] == b'\x89PNG'
+
+
+def test_experiments_into_a_file_is_one_line(tmp_path):
+    blocker = tmp_path / 'file'
+    blocker.write_text('')
+    result = run('experiments', '--out', str(blocker / 'plots'))
+    assert result.returncode == 2 and result.stderr.count('\n') == 1
+
+
+def test_compare_takes_the_current():
+    def distances(*extra: str) -> dict[str, float]:
+        result = run('compare', '--omega', '15', '--spread-deg', '45', *extra)
+        assert result.returncode == 0, result.stderr
+        return {line.split()[0]: float(line.split()[2]) for line in result.stdout.splitlines()
+                if line.split() and line.split()[0] in ('active', 'fixed')}
+    still, flowing = distances(), distances('--va', '0.3')
+    assert flowing['active'] < still['active']
+    assert 'Va 0.3 m/s' in run('compare', '--va', '0.3').stdout
+
+
+@pytest.mark.parametrize('value', ['nan', '-1', '25'])
+def test_a_bad_current_is_one_line_and_exit_2(value):
+    result = run('compare', '--va', value)
+    assert result.returncode == 2 and result.stderr.count('\n') == 1 and '--va' in result.stderr
+
+
+def test_figure_14b_has_the_30_rad_s_curves_and_10b_tells_its_pairs_apart(tmp_path):
+    from flipper_control.tools.model_cli import STYLES
+
+    assert run('curves', '--out', str(tmp_path)).returncode == 0
+    header = (tmp_path / 'fig14b_drag.csv').read_text().splitlines()[0].split(',')
+    assert sum('drag_30_rad_s' in name for name in header) == 3
+    # fig. 10(b): total, S1..S4 where S1 = S4 and S2 = S3 coincide: each curve its own look
+    looks = [(s['ls'], s['marker'], str(s.get('markevery'))) for s in STYLES[:5]]
+    assert len(set(looks)) == 5

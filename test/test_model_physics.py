@@ -1,6 +1,8 @@
-"""The force and stroke physics against the paper (issue 12): one recovery term, the CFD's
-zero-force crossover, the current on the body, passive flippers that close, and the claims
-tables of docs/model.md recomputed."""
+"""The force and stroke physics against the paper (issue 12).
+
+One recovery term, the CFD's zero-force crossover, the current on the body, passive
+flippers that close, and the claims tables of docs/model.md recomputed.
+"""
 
 from dataclasses import replace
 import math

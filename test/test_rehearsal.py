@@ -73,9 +73,10 @@ def _integrated(geometry, shafts: list[JointState]) -> float:
     swing = [JOINTS.index(f'{side}_swing') for side in SIDES]
     for before, after in zip(shafts, shafts[1:]):
         dt = _seconds(after.header.stamp) - _seconds(before.header.stamp)
-        forces = [table.scalar_forces(after.position[s], (after.position[w] - before.position[w])
-                                      / dt, 0.0)[1:] for s, w in zip(spread, swing)]
-        body.step(dt, *(thrust - drag for thrust, drag in forces))
+        if dt <= 0.0:   # the mock steps only forward
+            continue
+        body.step(dt, *(table.clipped_net_force(after.position[s], (
+            after.position[w] - before.position[w]) / dt) for s, w in zip(spread, swing)))
     return body.pose.x
 
 

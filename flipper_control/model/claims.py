@@ -233,7 +233,7 @@ def _swing_radius_claims(geometry: Geometry) -> list[Claim]:
     pressure_speed = math.sqrt(PAPER_CFD_SPREAD_PA[-1] / (
         water.force_factor * water.drag_coefficient * water.density_kg_m3))
     mean_toe = (geometry.toe_a + geometry.toe_b + geometry.toe_e + geometry.toe_f) / 4
-    centroid = 2 * mean_toe / 3 * math.sin(math.pi / 2) / (math.pi / 2)   # half-disc centroid
+    centroid = 4 * mean_toe / (3 * math.pi)       # centroid of a half disc from its centre
     return [
         Claim('App. 4', 'swing speed at 10 rad/s, the CFD current sweep', 'UM = "0.9" (cm/s)',
               f'r_omega = {ex.CFD_SWEEP_UM / ex.CFD_RATE * 1e3:.0f} mm',

@@ -140,6 +140,20 @@ class ModelTable:
         _, thrust, drag, _ = self._hydro(area, omega, water_speed)
         return area, thrust, drag
 
+    def clipped_net_force(self, servo_angle: float, omega: float,
+                          water_speed: float = 0.0) -> float:
+        """Net force thrust - drag (N) of a measured shaft, clipped into the model's domain.
+
+        For a simulated body driven by servo shafts (the mock, and tests that re-drive it):
+        a shaft may sit a hair beyond its travel, and a rate differentiated over a jittered
+        step may exceed MAX_SWING_RATE_RAD_S; neither should stop the body.
+        """
+        geometry = self.geometry
+        servo = min(max(servo_angle, geometry.servo_min), geometry.servo_max)
+        rate = min(max(omega, -MAX_SWING_RATE_RAD_S), MAX_SWING_RATE_RAD_S)
+        _, thrust, drag = self.scalar_forces(servo, rate, water_speed)
+        return thrust - drag
+
     def side_estimate(self, servo_angle: float, omega: float, water_speed: float,
                       side: str) -> dict:
         """Every FlipperSideEstimate field for one side, interpolated (plain Python)."""

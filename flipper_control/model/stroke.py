@@ -166,9 +166,9 @@ def closing_spread(geometry: Geometry, open_spread: float, closed: float, drag_o
 
     Drag scales with area at a given swing, so the flipper closes until drag_open (N, on the
     open flipper) times area / open area falls to holding_force (N); it stays open if the
-    drag never beats that force.
+    drag never beats that force (or no closed spread lies below the open one).
     """
-    if drag_open <= holding_force:
+    if drag_open <= holding_force or closed >= open_spread:
         return open_spread
     grid = np.linspace(closed, open_spread, 257)
     area = total_area(geometry, servo_from_spread(geometry, grid))

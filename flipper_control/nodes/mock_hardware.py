@@ -28,7 +28,6 @@ from flipper_control.model.body import BodyPose, SwimmingBody
 from flipper_control.model.errors import ModelError
 from flipper_control.model.evaluate import ModelTable
 from flipper_control.model.geometry import load_geometry
-from flipper_control.model.hydro import MAX_SWING_RATE_RAD_S
 from flipper_control.model.kinematics import SIDES
 from flipper_control.nodes.common import (
     ConfigurationError,
@@ -169,13 +168,10 @@ class MockHardware(Node):
 
     def _move_body(self, dt: float, before: np.ndarray, after: np.ndarray) -> BodyPose:
         """Step the body under the model's net force of each flipper, from the true shafts."""
-        geometry, rates = self.geometry, (after - before) / dt
-        forces = []
-        for spread, swing in SIDE_CHANNELS:
-            servo = min(max(float(after[spread]), geometry.servo_min), geometry.servo_max)
-            rate = min(max(float(rates[swing]), -MAX_SWING_RATE_RAD_S), MAX_SWING_RATE_RAD_S)
-            _, thrust, drag = self._table.scalar_forces(servo, rate, self.water_speed)
-            forces.append(thrust - drag)
+        rates = (after - before) / dt
+        forces = [self._table.clipped_net_force(float(after[spread]), float(rates[swing]),
+                                                self.water_speed)
+                  for spread, swing in SIDE_CHANNELS]
         return self.body.step(dt, *forces, self.water_speed)
 
     def _reset_pose(self, request, response: Trigger.Response) -> Trigger.Response:
