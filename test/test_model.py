@@ -138,6 +138,11 @@ def test_bad_spread_in_inverse_kinematics():
 @pytest.mark.parametrize(('edit', 'message'), [
     (('e: 0.085', 'e: -0.085'), 'toe_lengths_m.e: -0.085 is less than the minimum of 0.005'),
     (('force_form: paper', 'force_form: magic'), "water.force_form: 'magic' is not one of"),
+    (('flow_form: relative', 'flow_form: sideways'), "water.flow_form: 'sideways' is not one of"),
+    (('holding_force_n: 0.02', 'spring_force_n: 0.3'),   # a geometry file from before 0.4.0
+     "flipper_types.passive_spring: 'holding_force_n' is a required property"),
+    (('holding_force_n: 0.01', 'holding_force_n: -1'),
+     'flipper_types.passive_folding.holding_force_n: -1 is less than the minimum of 0'),
     (('gear_ratio: 1.5625', 'gear_ratio: .nan'), 'gear_ratio: must be a finite number'),
     (('gear_ratio: 1.5625', 'gear_ratio: 1.0e-9'), 'gear_ratio: 1e-09 is less than the minimum'),
     (('gear_ratio: 1.5625', 'gear_ratio: 1e-9'), 'YAML 1.1 reads 1e-9 as text'),
