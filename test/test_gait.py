@@ -3,6 +3,7 @@
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from flipper_control.gait.errors import GaitError
@@ -84,10 +85,18 @@ def test_stop_in_push_finishes_the_push_then_parks():
     assert (parked.left.spread, parked.left.swing) == (0.0, 0.0)
 
 
+def _tick(machine: GaitMachine, start: float, end: float, period: float = 0.01):
+    """Step the machine as the node's timer does, from start to end (s); the last output."""
+    output = None
+    for now in np.arange(start, end + 1e-9, period):
+        output = machine.step(float(now))
+    return output
+
+
 def test_stop_in_recover_parks_at_once():
     machine = GaitMachine()
     machine.set_gait(SWIM, 0.0)
-    assert machine.step(0.6).phase == Phase.RECOVER
+    assert _tick(machine, 0.0, 0.6).phase == Phase.RECOVER
     machine.set_gait(SWIM.with_values(mode=MODE_STOP), 0.6)
     assert machine.step(0.61).phase == Phase.IDLE
 
@@ -98,7 +107,7 @@ def test_new_gait_while_swimming_takes_effect_at_the_next_stroke():
     machine.step(0.1)
     machine.set_gait(SWIM.with_values(left_spread=0.5), 0.1)
     assert machine.step(0.15).left.spread == 1.5
-    assert machine.step(0.91).left.spread == 0.5   # stroke 2 push (period 0.9 s)
+    assert _tick(machine, 0.16, 0.91).left.spread == 0.5   # stroke 2 push (period 0.9 s)
 
 
 def test_hold_holds_and_stop_parks():
@@ -195,12 +204,13 @@ def test_stop_during_a_long_push_parks_within_the_bounded_delay():
     assert machine.step(1.0 + MAX_STOP_DELAY_S).phase == Phase.IDLE
 
 
-def test_a_clock_jump_of_days_resynchronises_instead_of_replaying_every_stroke():
+def test_a_clock_jump_of_days_resynchronises_instead_of_replaying_strokes():
     machine = GaitMachine()
     machine.set_gait(SWIM, 0.0)
     output = machine.step(86400.0 * 30)
-    assert output.phase in SWIMMING
-    assert machine.step(86400.0 * 30 + 1.0).stroke > output.stroke
+    assert output.phase in SWIMMING and output.phase_elapsed == 0.0   # one phase, late
+    later = _tick(machine, 86400.0 * 30, 86400.0 * 30 + 1.0)
+    assert later.stroke == output.stroke + 1      # on time again from the jump
 
 
 def test_velocities_beyond_the_servo_are_clipped_and_the_limit_named():
@@ -239,3 +249,27 @@ def test_twist_maps_through_the_model():
     assert left_turn.right_spread > left_turn.left_spread
     right_turn = twist.gait_for(base, 0.1, -0.2)
     assert right_turn.left_spread > right_turn.right_spread
+
+
+def test_a_late_step_runs_the_next_phase_late_instead_of_skipping_it():
+    # test_swim saw P G R G R P: a tick later than a whole PUSH skipped it (commands too).
+    machine = GaitMachine()
+    machine.set_gait(SWIM, 0.0)
+    push, glide, recover = SWIM.durations
+    assert _tick(machine, 0.0, push + glide + 0.01).phase == Phase.RECOVER
+    stroke_end = push + glide + recover
+    late = machine.step(stroke_end + push + 0.05)       # the whole next push already past
+    assert (late.phase, late.stroke, late.phase_elapsed) == (Phase.PUSH, 2, 0.0)
+    assert late.left.swing == pytest.approx(-SWIM.swing_amplitude / 2)
+    assert machine.step(stroke_end + push + 0.06 + push).phase == Phase.GLIDE
+
+
+def test_on_time_steps_keep_the_schedule_and_a_zero_glide_passes_at_once():
+    machine = GaitMachine()
+    gait = SWIM.with_values(glide_duration=0.0)
+    machine.set_gait(gait, 0.0)
+    push, _, recover = gait.durations
+    seen = [machine.step(t).phase for t in np.arange(0.0, 3 * (push + recover), 0.02)]
+    assert Phase.GLIDE not in seen
+    output = machine.step(3 * (push + recover) + 0.001)
+    assert output.stroke == 4 and output.phase_elapsed == pytest.approx(0.001, abs=1e-9)

@@ -33,8 +33,6 @@ class GaitOutput:
 
 PARKED = SideCommand(0.0, 0.0, 0.0)
 MAX_STOP_DELAY_S = 1.0
-# Phases replayed in one step after a clock jump; beyond, the machine resynchronises to now.
-MAX_CATCH_UP_PHASES = 30
 
 
 class GaitMachine:
@@ -92,8 +90,13 @@ class GaitMachine:
         return self.gait.durations[self.phase - Phase.PUSH]
 
     def _advance(self, now: float) -> None:
-        """Leave phases whose time is up (several, if the clock jumped)."""
-        for _ in range(MAX_CATCH_UP_PHASES):
+        """Leave the phase whose time is up, keeping the schedule while steps come on time.
+
+        A late step never skips a phase: one whose whole duration has already passed when
+        it is entered starts now instead (the stroke runs late), so every phase's commands
+        and state go out, and a clock jump resynchronises. Zero-length phases pass at once.
+        """
+        for _ in range(len(SWIMMING) + 1):
             if not self.swimming or now - self._phase_start < self._duration():
                 break
             end = self._phase_start + self._duration()
@@ -106,8 +109,8 @@ class GaitMachine:
                 self._enter(Phase.RECOVER, end)
             else:
                 self._finish_stroke(end)
-        else:
-            self._phase_start = now
+            if self.swimming and 0.0 < self._duration() <= now - self._phase_start:
+                self._phase_start = now
         if self._stop_deadline is not None and (self.phase in (Phase.GLIDE, Phase.RECOVER)
                                                 or now >= self._stop_deadline):
             self._park()

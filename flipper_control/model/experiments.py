@@ -88,7 +88,7 @@ class Track:
     position: NDArray
 
     def moved_in(self, phases: tuple[int, ...]) -> float:
-        """Distance (m) covered while the phase was one of phases (the last stroke's)."""
+        """Return the distance (m) covered while the phase was one of phases."""
         inside = np.isin(self.phase, phases)
         steps = np.diff(self.position)
         return float(steps[inside].sum())
