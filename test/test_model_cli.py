@@ -113,3 +113,20 @@ def test_figure_14b_has_the_30_rad_s_curves_and_10b_tells_its_pairs_apart(tmp_pa
     # fig. 10(b): total, S1..S4 where S1 = S4 and S2 = S3 coincide: each curve its own look
     looks = [(s['ls'], s['marker'], str(s.get('markevery'))) for s in STYLES[:5]]
     assert len(set(looks)) == 5
+
+
+def test_ctrl_c_during_the_experiments_is_one_line_and_exit_130():
+    import os
+    import signal
+
+    process = subprocess.Popen(
+        [shutil.which('flipper_model'), 'experiments', '--sensitivity'],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env=dict(os.environ, PYTHONUNBUFFERED='1'),
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    for line in process.stdout:     # the first table done: the sensitivity swims are running
+        if line.startswith('| 6.3 | glide + recovery') and 'kept open, Va' in line:
+            break
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=30)
+    assert process.returncode == 130 and err == 'flipper_model: interrupted\n'

@@ -11,6 +11,7 @@ import sys
 import threading
 
 EARLY_SIGNALS: list[int] = []
+EXIT_INTERRUPTED = 130   # 128 + SIGINT, as shells report a Ctrl-C
 
 
 def _started_as_flipperctl() -> bool:

@@ -18,7 +18,7 @@ from std_srvs.srv import Trigger
 from flipper_control.namespace import driver_status, NamespaceError, robot_namespace
 from flipper_control.nodes.common import prefer_udp_transport
 from flipper_control.phases import phase_name
-from flipper_control.tools import EARLY_SIGNALS
+from flipper_control.tools import EARLY_SIGNALS, EXIT_INTERRUPTED
 from flipper_interfaces_msgs.action import Swim
 from flipper_interfaces_msgs.msg import FlipperEstimate, GaitParams, GaitState
 from flipper_interfaces_msgs.srv import SetGait
@@ -29,7 +29,6 @@ SPIN_S = 0.05   # a signal is acted on within this (Python runs its handler betw
 # After a cancel: the gait parks at the end of the push or within 1 s (gait/machine.py
 # MAX_STOP_DELAY_S), then the result comes back; a second signal stops waiting.
 PARK_WAIT_S = 5.0
-EXIT_INTERRUPTED = 130   # 128 + SIGINT, as shells report a Ctrl-C
 TRIGGERS = {'start': 'flipper/start', 'stop': 'flipper/stop', 'estop': 'estop',
             'reset-estop': 'reset_estop'}
 

@@ -31,6 +31,7 @@ from flipper_control.model.membrane import design_stretch, elongations, initial_
 from flipper_control.model.stroke import FLIPPER_TYPES, predict_swim, stroke_series, StrokeParams
 from flipper_control.robot.description import robot_urdf
 from flipper_control.robot.errors import DescriptionError
+from flipper_control.tools import EXIT_INTERRUPTED
 
 EVAL_UNITS = {
     'servo_angle': 'rad', 'spread_angle': 'rad', 'toe_angles': 'rad', 'sub_areas': 'm^2',
@@ -310,6 +311,9 @@ def main(argv: list[str] | None = None) -> int:
     except ModelError as error:
         print(f'flipper_model: error: {error}', file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print('flipper_model: interrupted', file=sys.stderr)
+        return EXIT_INTERRUPTED
     return 0
 
 
