@@ -20,6 +20,7 @@ from flipper_control.model.claims import (
     paper_claims,
     PAPER_FLOW_CM,
     PAPER_RECOVERY_CM,
+    PAPER_STATIC_CM,
     sensitivity_markdown,
 )
 from flipper_control.model.errors import ModelError
@@ -201,7 +202,7 @@ def _experiment_plots(geometry: Geometry, out: Path) -> list[str]:
     static = ex.static_water(geometry) * 100
     _bars(out / 'static_water.png', omegas, {f'{s:g} deg': row for s, row in zip(
         ex.STATIC_SPREADS_DEG, static)}, f'distance after {ex.SWIM_STROKES} strokes (cm)',
-        'Static water (section 6.1); paper: 140 cm at 155 deg, 20 rad/s')
+        f'Static water (section 6.1); paper: {PAPER_STATIC_CM:g} cm at 155 deg, 20 rad/s')
     _bars(out / 'turning.png', [f'{a:g} / {b:g} deg' for a, b in ex.TURNS_DEG],
           {'model': np.degrees(ex.turning(geometry))}, 'heading change (deg, + left)',
           f'Turning at {ex.TURN_RATE:g} rad/s (section 6.1)')
