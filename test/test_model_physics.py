@@ -15,7 +15,12 @@ import pytest
 
 from flipper_control.gait.params import load_presets
 from flipper_control.model import experiments as ex
-from flipper_control.model.body import body_drag_coefficient, SwimmingBody, velocity_step
+from flipper_control.model.body import (
+    body_drag_coefficient,
+    moving_mass,
+    SwimmingBody,
+    velocity_step,
+)
 from flipper_control.model.claims import (
     claims_markdown,
     flow_form_claims,
@@ -101,7 +106,7 @@ def test_the_current_sweeps_a_body_at_rest_downstream(va):
     geometry, body = RELATIVE, SwimmingBody(RELATIVE)
     for _ in range(5000):          # 5 s at 1 ms
         body.step(0.001, 0.0, 0.0, va)
-    mass = geometry.body.mass_kg + geometry.body.added_mass_kg
+    mass = moving_mass(geometry)
     drag = body_drag_coefficient(geometry)
     # m dw/dt = -c w^2 for the speed through the water w = v + Va, from w = Va at rest
     through = va / (1 + drag * va * 5.0 / mass)
@@ -112,7 +117,7 @@ def test_the_current_sweeps_a_body_at_rest_downstream(va):
 
 
 def test_a_closed_flipper_in_a_current_fast_enough_makes_no_forward_progress():
-    slow, fast = ex.flow_speeds(RELATIVE)
+    slow, fast = ex.flow_currents(RELATIVE)
     push = ex.flowing_water(RELATIVE)
     assert push['still'] > 0.0 > push['fast']
     assert push['fast'] < push['slow'] < push['still']
@@ -189,7 +194,7 @@ def test_every_claim_has_a_verdict():
 
 def test_the_paper_experiments_have_presets():
     presets = load_presets(ROOT / 'config' / 'gaits.yaml')
-    _, fast = ex.flow_speeds(RELATIVE)
+    _, fast = ex.flow_currents(RELATIVE)
     faster = ex.FAST_FLOW * fast / RELATIVE.swing_radius
     assert presets['flow_45_fast'].push_velocity == pytest.approx(faster)
     kept_open = presets['kept_open_145']

@@ -21,6 +21,11 @@ def body_drag_coefficient(geometry: Geometry) -> float:
     return 0.5 * geometry.water.density_kg_m3 * body.drag_coefficient * body.frontal_area_m2
 
 
+def moving_mass(geometry: Geometry) -> float:
+    """Mass (kg) the forces accelerate: the body's and the water it carries along."""
+    return geometry.body.mass_kg + geometry.body.added_mass_kg
+
+
 def velocity_step(velocity: float, force: float, dt: float, mass: float, drag: float,
                   water_speed: float = 0.0) -> float:
     """Return the speed over ground (m/s) after dt.
@@ -48,7 +53,7 @@ class SwimmingBody:
 
     def __init__(self, geometry: Geometry) -> None:
         body = geometry.body
-        self.mass = body.mass_kg + body.added_mass_kg
+        self.mass = moving_mass(geometry)
         self.drag = body_drag_coefficient(geometry)
         self.arm = body.flipper_lateral_offset_m
         self.yaw_damping = body.yaw_damping_nms_per_rad

@@ -67,10 +67,14 @@ def ranked(values, names) -> str:
     return text
 
 
-def strictly_descending(values, order) -> bool:
-    """Tell whether values[order[0]] > values[order[1]] > ... beyond TIE_TOLERANCE."""
-    picked = np.asarray(values, dtype=float)[list(order)]
-    return bool(np.all(picked[:-1] - picked[1:] > TIE_TOLERANCE * np.abs(picked[:-1])))
+def strictly_descending(values, order, tolerance: float = TIE_TOLERANCE) -> bool:
+    """Tell whether values[order[0]] > values[order[1]] > ... beyond the tolerance (relative).
+
+    values may have rows (the last axis is ordered); then every row must be.
+    """
+    picked = np.asarray(values, dtype=float)[..., list(order)]
+    step = picked[..., :-1] - picked[..., 1:]
+    return bool(np.all(step > tolerance * np.abs(picked[..., :-1])))
 
 
 def magnitude(model: float, paper: float) -> tuple[str, str]:
@@ -100,8 +104,7 @@ def order_holds_everywhere(geometry: Geometry, gear_ratio: float) -> bool:
     """Tell whether S3 > S4 > S2 > S1 at every servo angle in (0, 90 deg] at a gear ratio."""
     servo = np.linspace(geometry.servo_max / 90, geometry.servo_max, 90)
     areas = sub_areas(replace(geometry, gear_ratio=gear_ratio), servo)
-    s1, s2, s3, s4 = areas.T
-    return bool(np.all((s3 > s4) & (s4 > s2) & (s2 > s1)))
+    return strictly_descending(areas, PAPER_SUB_AREA_ORDER, tolerance=0.0)
 
 
 def ordering_gear_ratios(geometry: Geometry) -> tuple[float, float]:
@@ -348,7 +351,7 @@ def _ratio_verdict(ratios: np.ndarray) -> str:
 
 
 def _flow_claims(geometry: Geometry) -> list[Claim]:
-    slow, fast = ex.flow_speeds(geometry)
+    slow, fast = ex.flow_currents(geometry)
     stall, um = ex.stall_current(geometry), float(swing_speed(geometry, ex.FLOW_RATE))
     push = {key: value * 100 for key, value in ex.flowing_water(geometry).items()}
     still = push['still']

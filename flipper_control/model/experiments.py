@@ -14,9 +14,10 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.optimize import brentq
 
 from flipper_control.model.area import total_area
-from flipper_control.model.body import body_drag_coefficient
+from flipper_control.model.body import body_drag_coefficient, moving_mass
 from flipper_control.model.geometry import Geometry
 from flipper_control.model.hydro import hydrodynamics, swing_speed
 from flipper_control.model.kinematics import servo_from_spread
@@ -100,10 +101,8 @@ def swim_track(geometry: Geometry, params: StrokeParams, flipper_type: str = 'ac
     series = stroke_series(geometry, params, flipper_type, water_speed)
     keep = np.ones(series.phase.shape, bool) if phases is None else np.isin(series.phase, phases)
     step = np.diff(series.time, append=float(sum(params.durations)))[keep]
-    body = geometry.body
-    position = body_track(series.net_force.sum(axis=0)[keep], step, 1,
-                          body.mass_kg + body.added_mass_kg, body_drag_coefficient(geometry),
-                          water_speed)
+    position = body_track(series.net_force.sum(axis=0)[keep], step, 1, moving_mass(geometry),
+                          body_drag_coefficient(geometry), water_speed)
     return Track(series.time[keep], series.phase[keep], position)
 
 
@@ -117,7 +116,7 @@ def recovery_alone(geometry: Geometry) -> dict[str, float]:
             for kind in FLIPPER_TYPES}
 
 
-def flow_speeds(geometry: Geometry) -> tuple[float, float]:
+def flow_currents(geometry: Geometry) -> tuple[float, float]:
     """(slow, fast) current (m/s) of the section 6.3 cases: SLOW_FLOW and FAST_FLOW x UM."""
     um = float(swing_speed(geometry, FLOW_RATE))
     return SLOW_FLOW * um, FAST_FLOW * um
@@ -125,7 +124,7 @@ def flow_speeds(geometry: Geometry) -> tuple[float, float]:
 
 def flowing_water(geometry: Geometry) -> dict[str, float]:
     """Figure 20's push cases: distance (m) of one stroke from rest."""
-    slow, fast = flow_speeds(geometry)
+    slow, fast = flow_currents(geometry)
     faster_swing = FAST_FLOW * fast / geometry.swing_radius   # UM raised to 1.2 Va
 
     def one(spread: float, omega: float, va: float) -> float:
@@ -139,14 +138,16 @@ def flowing_water(geometry: Geometry) -> dict[str, float]:
 
 
 def stall_current(geometry: Geometry) -> float:
-    """Return the current (m/s) at which one 45 deg, 15 rad/s stroke makes no progress."""
-    low, high = 0.0, float(swing_speed(geometry, FLOW_RATE))
-    for _ in range(30):
-        middle = (low + high) / 2
-        swum = predict_swim(geometry, _both(FLOW_SPREAD_DEG, FLOW_RATE), 1,
-                            water_speed=middle).distance
-        low, high = (middle, high) if swum > 0 else (low, middle)
-    return (low + high) / 2
+    """Return the current (m/s) at which one 45 deg, 15 rad/s stroke makes no progress.
+
+    UM if the stroke still gains there (scipy brentq on the distance within [0, UM]).
+    """
+    def swum(va: float) -> float:
+        return predict_swim(geometry, _both(FLOW_SPREAD_DEG, FLOW_RATE), 1,
+                            water_speed=va).distance
+
+    um = float(swing_speed(geometry, FLOW_RATE))
+    return um if swum(um) > 0 else brentq(swum, 0.0, um, xtol=1e-9)
 
 
 def recovery_cases(geometry: Geometry) -> dict[str, float]:
@@ -155,7 +156,7 @@ def recovery_cases(geometry: Geometry) -> dict[str, float]:
     Keys: closed or kept open (the spread stays at 145 deg), in still water or the slow
     current.
     """
-    slow, _ = flow_speeds(geometry)
+    slow, _ = flow_currents(geometry)
     cases = {}
     for name, closed in (('closed', 0.0), ('open', FLOW_WIDE_DEG)):
         for water, va in (('still', 0.0), ('flowing', slow)):
@@ -186,10 +187,6 @@ def cfd_current_sweep(geometry: Geometry) -> NDArray:
 
 
 def zero_force_current(geometry: Geometry, spread_deg: float, omega: float) -> float:
-    """Return the current Va (m/s) at which the push's net force is zero (bisection)."""
-    low, high = 0.0, 10.0 * float(swing_speed(geometry, omega))
-    for _ in range(60):
-        middle = (low + high) / 2
-        low, high = (middle, high) if pressure_difference(
-            geometry, spread_deg, omega, middle) > 0 else (low, middle)
-    return (low + high) / 2
+    """Return the current Va (m/s) at which the push's net force is zero (scipy brentq)."""
+    return brentq(lambda va: pressure_difference(geometry, spread_deg, omega, va), 0.0,
+                  10.0 * float(swing_speed(geometry, omega)), xtol=1e-9)

@@ -16,7 +16,6 @@ from flipper_control.model.geometry import Geometry
 
 MAX_SWING_RATE_RAD_S = 200.0
 MAX_WATER_SPEED_M_S = 20.0
-FLOW_FORMS = ('relative', 'literal')
 
 
 class Hydro(NamedTuple):

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flipper_control.model.area import total_area
-from flipper_control.model.body import body_drag_coefficient, velocity_step
+from flipper_control.model.body import body_drag_coefficient, moving_mass, velocity_step
 from flipper_control.model.errors import ModelError
 from flipper_control.model.geometry import Geometry
 from flipper_control.model.hydro import hydrodynamics
@@ -267,8 +267,7 @@ def predict_swim(geometry: Geometry, params: StrokeParams, strokes: int = 5,
     body = geometry.body
     step = np.diff(series.time, append=period)
     position = body_positions(series.net_force.sum(axis=0), step, strokes,
-                              body.mass_kg + body.added_mass_kg, body_drag_coefficient(geometry),
-                              water_speed)
+                              moving_mass(geometry), body_drag_coefficient(geometry), water_speed)
     last = float(position[-1] - position[-2])
     yaw_rate = float(np.mean(series.yaw_moment)) / body.yaw_damping_nms_per_rad
     return SwimPrediction(series.impulse, float(position[-1]), last, last / period, yaw_rate,

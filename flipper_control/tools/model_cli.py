@@ -80,23 +80,24 @@ def _figure():
     return plt, *plt.subplots(figsize=(6.4, 4.2))
 
 
-def _save(plt, figure, axes, path: Path, xlabel: str, ylabel: str, title: str) -> None:
+def _save(plt, figure, axes, path: Path, xlabel: str, ylabel: str, title: str) -> str:
     axes.set(xlabel=xlabel, ylabel=ylabel, title=title)
     axes.grid(True, alpha=0.3)
     axes.legend(fontsize=8)
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)
+    return path.name
 
 
-def _plot(path: Path, x: np.ndarray, series: dict, xlabel: str, ylabel: str, title: str) -> None:
+def _plot(path: Path, x: np.ndarray, series: dict, xlabel: str, ylabel: str, title: str) -> str:
     plt, figure, axes = _figure()
     for (label, y), style in zip(series.items(), STYLES * 3):
         axes.plot(x, y, label=label, **style)
-    _save(plt, figure, axes, path, xlabel, ylabel, title)
+    return _save(plt, figure, axes, path, xlabel, ylabel, title)
 
 
-def _bars(path: Path, labels: list[str], series: dict, ylabel: str, title: str) -> None:
+def _bars(path: Path, labels: list[str], series: dict, ylabel: str, title: str) -> str:
     """Draw grouped bars: one group per label, one bar per series."""
     plt, figure, axes = _figure()
     width = 0.8 / len(series)
@@ -105,7 +106,7 @@ def _bars(path: Path, labels: list[str], series: dict, ylabel: str, title: str) 
                  label=name)
     axes.set_xticks(np.arange(len(labels)), labels, fontsize=7, rotation=15)
     axes.axhline(0.0, color='black', lw=0.6)
-    _save(plt, figure, axes, path, '', ylabel, title)
+    return _save(plt, figure, axes, path, '', ylabel, title)
 
 
 def _curves(geometry: Geometry, args: argparse.Namespace) -> None:
@@ -200,34 +201,33 @@ def _experiment_plots(geometry: Geometry, out: Path) -> list[str]:
     """One PNG per experiment group of section 6 and appendix 4; returns the file names."""
     omegas = [f'{w:g} rad/s' for w in ex.SWING_RATES]
     static = ex.static_water(geometry) * 100
-    _bars(out / 'static_water.png', omegas, {f'{s:g} deg': row for s, row in zip(
+    written = [_bars(out / 'static_water.png', omegas, {f'{s:g} deg': row for s, row in zip(
         ex.STATIC_SPREADS_DEG, static)}, f'distance after {ex.SWIM_STROKES} strokes (cm)',
-        f'Static water (section 6.1); paper: {PAPER_STATIC_CM:g} cm at 155 deg, 20 rad/s')
-    _bars(out / 'turning.png', [f'{a:g} / {b:g} deg' for a, b in ex.TURNS_DEG],
+        f'Static water (section 6.1); paper: {PAPER_STATIC_CM:g} cm at 155 deg, 20 rad/s')]
+    written.append(_bars(out / 'turning.png', [f'{a:g} / {b:g} deg' for a, b in ex.TURNS_DEG],
           {'model': np.degrees(ex.turning(geometry))}, 'heading change (deg, + left)',
-          f'Turning at {ex.TURN_RATE:g} rad/s (section 6.1)')
+          f'Turning at {ex.TURN_RATE:g} rad/s (section 6.1)'))
     types = ex.flipper_types(geometry)
-    _bars(out / 'flipper_types.png', omegas, {k: v * 100 for k, v in types.items()},
-          f'distance after {ex.SWIM_STROKES} strokes (cm)', 'Flipper types at 35 deg (6.2)')
+    written.append(_bars(out / 'flipper_types.png', omegas, {
+        k: v * 100 for k, v in types.items()}, f'distance after {ex.SWIM_STROKES} strokes (cm)',
+        'Flipper types at 35 deg (6.2)'))
     model = ex.flowing_water(geometry) | ex.recovery_cases(geometry)
     paper = PAPER_FLOW_CM | PAPER_RECOVERY_CM
-    _bars(out / 'flowing_water.png', list(model), {
+    written.append(_bars(out / 'flowing_water.png', list(model), {
         'paper': [paper[case] for case in model], 'model': [v * 100 for v in model.values()]},
-        'distance (cm)', f'Flowing water (6.3), {geometry.water.flow_form} form')
-    _experiment_cfd_plots(geometry, out)
-    return ['static_water.png', 'turning.png', 'flipper_types.png', 'flowing_water.png',
-            'cfd_spread.png', 'cfd_current.png']
+        'distance (cm)', f'Flowing water (6.3), {geometry.water.flow_form} form'))
+    return written + _experiment_cfd_plots(geometry, out)
 
 
-def _experiment_cfd_plots(geometry: Geometry, out: Path) -> None:
-    _plot(out / 'cfd_spread.png', np.array(ex.CFD_SPREADS_DEG), {
+def _experiment_cfd_plots(geometry: Geometry, out: Path) -> list[str]:
+    return [_plot(out / 'cfd_spread.png', np.array(ex.CFD_SPREADS_DEG), {
         'paper CFD (back - front)': PAPER_CFD_SPREAD_PA, 'model': ex.cfd_spread_sweep(geometry)},
-        'total spread (deg)', 'pressure difference (Pa)', 'CFD, 10 rad/s (appendix 4)')
-    _plot(out / 'cfd_current.png', np.array(ex.CFD_SWEEP_VA), {
+        'total spread (deg)', 'pressure difference (Pa)', 'CFD, 10 rad/s (appendix 4)'),
+            _plot(out / 'cfd_current.png', np.array(ex.CFD_SWEEP_VA), {
         'paper CFD (back - front)': PAPER_CFD_CURRENT_PA,
         'model': ex.cfd_current_sweep(geometry)}, 'water velocity Va (m/s)',
         'pressure difference (Pa)',
-        f'CFD, 100 deg, UM {ex.CFD_SWEEP_UM:g} m/s ({geometry.water.flow_form} form)')
+        f'CFD, 100 deg, UM {ex.CFD_SWEEP_UM:g} m/s ({geometry.water.flow_form} form)')]
 
 
 def _experiments(geometry: Geometry, args: argparse.Namespace) -> None:
