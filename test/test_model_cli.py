@@ -104,6 +104,14 @@ def test_a_bad_current_is_one_line_and_exit_2(value):
     assert result.returncode == 2 and result.stderr.count('\n') == 1 and '--va' in result.stderr
 
 
+@pytest.mark.parametrize(('args', 'named'), [
+    (('--strokes', '0'), '--strokes'), (('--strokes', '100000000'), '--strokes'),
+    (('--spread-deg', 'nan'), 'left_spread'), (('--recover', '0'), 'recover_velocity')])
+def test_a_bad_comparison_is_one_line_and_no_table(args, named):
+    result = run('compare', *args)
+    assert result.returncode == 2 and result.stdout == '' and named in result.stderr
+
+
 def test_figure_14b_has_the_30_rad_s_curves_and_10b_tells_its_pairs_apart(tmp_path):
     from flipper_control.tools.model_cli import STYLES
 

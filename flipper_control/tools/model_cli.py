@@ -34,6 +34,7 @@ from flipper_control.robot.description import robot_urdf
 from flipper_control.robot.errors import DescriptionError
 from flipper_control.tools import EXIT_INTERRUPTED
 
+MAX_COMPARE_STROKES = 1000   # about a second per flipper type; more only waits
 EVAL_UNITS = {
     'servo_angle': 'rad', 'spread_angle': 'rad', 'toe_angles': 'rad', 'sub_areas': 'm^2',
     'area': 'm^2', 'tip_gaps': 'm', 'membrane_tension': 'N', 'servo_torque_required': 'N*m',
@@ -157,6 +158,9 @@ def _compare(geometry: Geometry, args: argparse.Namespace) -> None:
     va = args.va
     if not 0.0 <= va <= MAX_WATER_SPEED_M_S:   # NaN fails this too
         raise ModelError(f'--va {va:g} must be within [0, {MAX_WATER_SPEED_M_S:g}] m/s')
+    if not 1 <= args.strokes <= MAX_COMPARE_STROKES:
+        raise ModelError(f'--strokes {args.strokes} must be within [1, {MAX_COMPARE_STROKES}]')
+    params.validated()   # before the header: a bad value is the only line
     print(f'flipper types over {args.strokes} strokes: spread {args.spread_deg:g} deg, '
           f'omega {args.omega:g} rad/s, recover {args.recover:g} rad/s, Va {va:g} m/s '
           f'({geometry.water.flow_form} form)')
