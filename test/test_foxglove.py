@@ -104,6 +104,12 @@ def test_a_swim_seen_live_then_cmd_vel_and_estop_from_foxglove(live, ros_node):
                   for m in _values(client, '/joint_states')]
         return len(swings) > 10 and max(swings) - min(swings) > 0.3
     client.wait_for(swinging, 30.0, 'joint_states to show the swing')
+
+    def pushed_and_closed() -> bool:   # the estimate channel may come a discovery later
+        estimates = _values(client, '/flipper/estimate')
+        return (any(e['left']['thrust'] > 0.0 for e in estimates)
+                and len({round(e['left']['spread_angle'], 3) for e in estimates}) > 1)
+    client.wait_for(pushed_and_closed, 30.0, 'estimates of a push, open and closed')
     estimates = _values(client, '/flipper/estimate')
     assert max(e['left']['thrust'] for e in estimates) > 0.0
     assert len({round(e['left']['spread_angle'], 3) for e in estimates}) > 1   # open and close
