@@ -88,3 +88,24 @@ def ros_node(request: pytest.FixtureRequest):
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+@pytest.fixture(scope='module')
+def graph():
+    """Yield the module's in-process rig (test/inprocess.py): own context, executor thread."""
+    from inprocess import close_graph, open_graph
+
+    rig = open_graph()
+    try:
+        yield rig
+    finally:
+        close_graph(rig)
+
+
+@pytest.fixture
+def probe(graph):
+    """Yield the rig's probe node for one test; stop the nodes the test started after it."""
+    try:
+        yield graph.probe
+    finally:
+        graph.reset()

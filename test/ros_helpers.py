@@ -144,7 +144,15 @@ def spin_peer(node: Node, executor=None) -> None:
 
 def spin_until(node: Node, condition: Callable[[], bool], timeout: float,
                what: str = 'condition') -> None:
-    """Spin node until condition() is true; raise TimeoutError naming what was awaited."""
+    """Spin node until condition() is true; raise TimeoutError naming what was awaited.
+
+    A probe of the in-process rig is spun by the rig's thread: this then waits on it.
+    """
+    from inprocess import graph_of
+
+    if (graph := graph_of(node)) is not None:
+        graph.wait_until(condition, timeout, what)
+        return
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     deadline = time.monotonic() + timeout

@@ -1,4 +1,7 @@
-"""servo_driver and mock_hardware as separate OS processes over a real pty."""
+"""servo_driver against mock_hardware over a real pty.
+
+In this process (the rig, test/inprocess.py); as OS processes where signals are the behaviour.
+"""
 
 import math
 from pathlib import Path
@@ -14,7 +17,6 @@ from ros_helpers import (
     NodeProcess,
     spin_until,
     spin_until_future,
-    wait_for_output,
     wait_for_path,
     wait_for_service,
 )
@@ -75,28 +77,52 @@ class Rig:
                    for name, value in expected.items())
 
 
+PARAMS = Path(__file__).resolve().parents[1] / 'config' / 'flipper_params.yaml'
+
+
 def _params(params: tuple[str, ...], tmp_path: Path) -> list[str]:
     return [arg for param in params for arg in ('-p', param.format(tmp=tmp_path))]
 
 
+def _wait_active(rig: Rig, driver_params: tuple[str, ...]) -> None:
+    wanted = 'False' if 'autostart:=false' in driver_params else 'True'
+    spin_until(rig.node, lambda: rig.diagnostics.get('active') == wanted, 25.0,
+               f'driver diagnostics with active={wanted}')
+
+
 @pytest.fixture
-def rig(ros_node, tmp_path, request):
-    """Mock and driver processes; request.param may add (mock params, driver params)."""
+def rig(graph, probe, tmp_path, request):
+    """Mock and driver in this process (the rig); request.param may add (mock, driver) params."""
+    mock_params, driver_params = getattr(request, 'param', ((), ()))
+    link = tmp_path / 'maestro'
+    rig = Rig(probe)
+    rig.graph, rig.link = graph, link
+    rig.mock_node = graph.start('mock_hardware', '-p', f'link_path:={link}',
+                                *_params(mock_params, tmp_path))
+    rig.driver_node = graph.start('servo_driver', '--params-file', str(PARAMS),
+                                  '-p', f'port:={link}', '-p', 'autostart:=true',
+                                  *_params(driver_params, tmp_path))
+    _wait_active(rig, driver_params)
+    yield rig
+    graph.reset()
+    assert not Path(link).exists(), 'mock_hardware left its symlink behind'
+
+
+@pytest.fixture
+def process_rig(ros_node, tmp_path, request):
+    """Mock and driver as OS processes, for what the process boundary is: signals, SIGSTOP."""
     mock_params, driver_params = getattr(request, 'param', ((), ()))
     link = tmp_path / 'maestro'
     mock = NodeProcess([executable('mock_hardware'), '--ros-args', '-p', f'link_path:={link}',
                         *_params(mock_params, tmp_path)])
     wait_for_path(link, 20.0)
-    params = Path(__file__).resolve().parents[1] / 'config' / 'flipper_params.yaml'
-    driver = NodeProcess([executable('servo_driver'), '--ros-args', '--params-file', str(params),
+    driver = NodeProcess([executable('servo_driver'), '--ros-args', '--params-file', str(PARAMS),
                           '-p', f'port:={link}', '-p', 'autostart:=true',
                           *_params(driver_params, tmp_path)])
     rig = Rig(ros_node)
     rig.link, rig.mock_process, rig.driver_process = link, mock, driver
     try:
-        wanted = 'False' if 'autostart:=false' in driver_params else 'True'
-        spin_until(ros_node, lambda: rig.diagnostics.get('active') == wanted, 25.0,
-                   f'driver diagnostics with active={wanted}')
+        _wait_active(rig, driver_params)
         yield rig
     finally:
         driver.stop()
@@ -126,7 +152,7 @@ def test_clamping_and_nan_rejection(rig):
     spin_until(rig.node, lambda: int(rig.diagnostics.get('rejected_commands', '0')) >= 5, 3.0,
                'five counted rejections')
     assert int(rig.diagnostics['clamps']) > 0
-    assert rig.driver_process.process.poll() is None
+    rig.graph.assert_healthy()
 
 
 @pytest.mark.parametrize('sim_time', [False, True], ids=['wall', 'use_sim_time_no_clock'])
@@ -172,7 +198,7 @@ def test_link_drop_reconnects_and_resumes(rig):
              'driver never reported the link down')
     rig.hold(1.2, 1.2, 0.0, lambda: int(rig.diagnostics.get('reconnects', '0')) >= 1
              and rig.near(left_spread_servo=0.6), 10.0, 'no reconnect and resume')
-    assert rig.driver_process.process.poll() is None
+    rig.graph.assert_healthy()
 
 
 def _inject(rig, fault: str, duration: float = 0.0) -> InjectFault.Response:
@@ -200,7 +226,7 @@ def test_a_garbage_or_silent_device_shows_in_diagnostics_and_commands_still_move
         assert int(rig.diagnostics['invalid_replies']) > 0
         assert all(abs(p['left_swing']) <= 0.8 + 1e-6 for _, p in rig.measured
                    if not math.isnan(p['left_swing'])), 'an invalid reply reached joint_states'
-    assert rig.driver_process.process.poll() is None
+    rig.graph.assert_healthy()
 
 
 def test_garbage_and_slow_answers_do_not_crash_the_driver(rig):
@@ -217,26 +243,28 @@ def test_garbage_and_slow_answers_do_not_crash_the_driver(rig):
     for duration in (math.inf, 1e300, math.nan, -1.0):
         reply = _inject(rig, 'slow', duration)
         assert not reply.success and 'duration must be' in reply.message
-    assert rig.driver_process.process.poll() is None
-    assert rig.mock_process.process.poll() is None
+    rig.graph.assert_healthy()
 
 
-def test_configure_fails_cleanly_on_a_missing_port(tmp_path):
+def _logged(graph, text: str) -> str:
+    """Wait for a line of the graph's /rosout that holds text; return the whole log."""
+    graph.wait_until(lambda: any(text in m.msg for m in graph.log), 10.0, f'{text!r} logged')
+    return '\n'.join(m.msg for m in graph.log)
+
+
+def test_configure_fails_cleanly_on_a_missing_port(graph, probe, tmp_path):
     missing = tmp_path / 'no_such_port'
-    with NodeProcess([executable('servo_driver'), '--ros-args', '-p', f'port:={missing}',
-                      '-p', 'autostart:=true']) as driver:
-        wait_for_output(driver, 'configure failed')
-        assert f'cannot open serial port {missing}' in driver.output()
-        assert driver.process.poll() is None, 'driver must stay up, unconfigured'
+    graph.start('servo_driver', '-p', f'port:={missing}', '-p', 'autostart:=true')
+    assert f'cannot open serial port {missing}' in _logged(graph, 'configure failed')
+    graph.assert_healthy()   # the driver stays up, unconfigured
 
 
-def test_configure_fails_cleanly_on_a_bad_calibration(tmp_path):
+def test_configure_fails_cleanly_on_a_bad_calibration(graph, probe, tmp_path):
     bad = tmp_path / 'calibration.yaml'
     bad.write_text('joints: {}\n')
-    with NodeProcess([executable('servo_driver'), '--ros-args', '-p', f'calibration_file:={bad}',
-                      '-p', 'autostart:=true']) as driver:
-        wait_for_output(driver, 'configure failed')
-        assert f"{bad}: joints: 'left_spread_servo' is a required property" in driver.output()
+    graph.start('servo_driver', '-p', f'calibration_file:={bad}', '-p', 'autostart:=true')
+    assert (f"{bad}: joints: 'left_spread_servo' is a required property"
+            in _logged(graph, 'configure failed'))
 
 
 def test_bad_runtime_parameter_change_is_rejected_with_a_reason(rig):
@@ -322,7 +350,8 @@ def test_unknown_executor_is_a_one_line_configuration_error():
                                      "got 'events'")
 
 
-def test_sigint_parks_then_stops_pulses(rig):
+def test_sigint_parks_then_stops_pulses(process_rig):
+    rig = process_rig
     rig.hold(2.0, 2.0, 0.4, lambda: rig.near(left_spread_servo=1.0, left_swing=0.4), 10.0, 'pose')
     positions = rig.mock_history
     rig.driver_process.process.send_signal(signal.SIGINT)   # spin meanwhile: keep every sample
@@ -334,9 +363,10 @@ def test_sigint_parks_then_stops_pulses(rig):
         'no park before the pulses stopped'
 
 
-@pytest.mark.parametrize('rig', [(('serial_timeout_s:=0.3',),
-                                  ('maestro_serial_timeout_s:=0.3',))], indirect=True)
-def test_a_frozen_driver_is_caught_by_the_maestros_own_serial_timeout(rig):
+@pytest.mark.parametrize('process_rig', [(('serial_timeout_s:=0.3',),
+                                          ('maestro_serial_timeout_s:=0.3',))], indirect=True)
+def test_a_frozen_driver_is_caught_by_the_maestros_own_serial_timeout(process_rig):
+    rig = process_rig
     rig.hold(2.0, 2.0, 0.4, lambda: rig.near(left_spread_servo=1.0, left_swing=0.4), 10.0, 'pose')
     rig.driver_process.process.send_signal(signal.SIGSTOP)   # the host stops talking
     frozen = time.monotonic()
@@ -366,9 +396,8 @@ def test_activate_with_a_silent_device_goes_through_on_error_to_unconfigured(rig
     assert not spin_until_future(rig.node, change.call_async(activate), 10.0).success
     state = spin_until_future(rig.node, get.call_async(GetState.Request()), 5.0)
     assert state.current_state.id == State.PRIMARY_STATE_UNCONFIGURED
-    wait_for_output(rig.driver_process, 'error processing')
-    assert 'did not answer' in rig.driver_process.output()
-    assert rig.driver_process.process.poll() is None
+    assert 'did not answer' in _logged(rig.graph, 'error processing')
+    rig.graph.assert_healthy()
 
 
 @pytest.mark.parametrize('args, expected', [

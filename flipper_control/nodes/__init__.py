@@ -5,6 +5,7 @@ while rclpy, numpy and scipy were still importing was lost (the node then ran on
 it). The flag set here is the one run_node stops on.
 """
 
+import importlib
 from pathlib import Path
 import signal
 import sys
@@ -12,8 +13,21 @@ import threading
 
 STOP_REQUESTED = threading.Event()
 # The node executables (= their module names here); tools keep Python's own Ctrl-C.
-NODES = ('mock_hardware', 'servo_driver', 'gait_phase', 'estimator', 'recorder', 'replay',
-         'foxglove_server')
+NODE_CLASSES = {'mock_hardware': 'MockHardware', 'servo_driver': 'ServoDriver',
+                'gait_phase': 'GaitPhase', 'estimator': 'Estimator', 'recorder': 'Recorder',
+                'replay': 'Replay', 'foxglove_server': 'FoxgloveServer'}
+NODES = tuple(NODE_CLASSES)
+
+
+def node_class(name: str) -> type:
+    """Return the node class of an executable (imported on demand: rclpy is heavy).
+
+    Each is built as rclpy's Node is: `node_class(name)(namespace=..., context=...,
+    cli_args=['--ros-args', ...], parameter_overrides=[...])`.
+    """
+    if name not in NODE_CLASSES:
+        raise KeyError(f'no node {name!r}; the nodes are {", ".join(NODES)}')
+    return getattr(importlib.import_module(f'flipper_control.nodes.{name}'), NODE_CLASSES[name])
 
 
 def _started_as_node() -> bool:

@@ -270,13 +270,45 @@ def _spin(node: Node, stop: threading.Event, wakeup: int) -> None:
         executor.shutdown(timeout_sec=1.0)
 
 
+TEARDOWN_BOUND_S = 3.0   # after the park and pulses off: destroying the node and context
+
+
+def finish_node(node: Node) -> None:
+    """Run a node's own stop (park servos, close files, ...), then destroy it.
+
+    The one stop path for a node process, the in-process test rig and the container.
+    """
+    getattr(node, 'finish', lambda: None)()
+    node.destroy_node()
+
+
+def _exit_when_overdue(bound_s: float, exit_code: Callable[[], int]) -> threading.Timer:
+    """Exit the process anyway if the teardown has not ended within bound_s (and say so).
+
+    The hardware is safe by then (finish() parked it and stopped pulses); what is left is
+    rclpy and DDS freeing handles, which must not keep a node an operator cannot stop.
+    """
+    def overdue() -> None:
+        print(f'{Path(sys.argv[0]).name}: the teardown took longer than {bound_s:.0f} s '
+              '(after the park and pulses off); exiting anyway', file=sys.stderr, flush=True)
+        sys.stdout.flush()
+        os._exit(exit_code())
+    timer = threading.Timer(bound_s, overdue)
+    timer.daemon = True
+    timer.start()
+    return timer
+
+
 def _finish(node: Node | None) -> None:
     """Park servos, close files, ... on any exit; then destroy the node and the context."""
     # A second Ctrl-C must not cut the park short (pulses would stay on): the finish is
-    # bounded (park_s <= 5 s), and SIGKILL is still there for the impatient.
+    # bounded (park_s <= 5 s), the teardown after it by TEARDOWN_BOUND_S.
     for number in (signal.SIGINT, signal.SIGTERM):
         signal.signal(number, signal.SIG_IGN)
     if node is not None:
         getattr(node, 'finish', lambda: None)()
+    overdue = _exit_when_overdue(TEARDOWN_BOUND_S, lambda: getattr(node, 'exit_code', 0))
+    if node is not None:
         node.destroy_node()
     rclpy.try_shutdown()
+    overdue.cancel()

@@ -43,8 +43,8 @@ class EstimatorParameters:
 
 
 class Estimator(Node):
-    def __init__(self) -> None:
-        super().__init__('estimator')
+    def __init__(self, node_name: str = 'estimator', **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
         self.declare_parameter('geometry_file', '', describe(
             'model geometry YAML (drag form included); empty = config/flipper_geometry.yaml',
             True))

@@ -77,8 +77,8 @@ class FoxgloveParameters:
 
 
 class FoxgloveServer(Node):
-    def __init__(self) -> None:
-        super().__init__('foxglove_server')
+    def __init__(self, node_name: str = 'foxglove_server', **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
         self.declare_parameter('host', '127.0.0.1', describe(
             'address to listen on; 127.0.0.1 keeps the view on this computer, 0.0.0.0 opens '
             'it to the network (anyone who reaches it can press e-stop and drive)', True))

@@ -72,8 +72,8 @@ class GaitParameters:
 
 
 class GaitPhase(Node):
-    def __init__(self) -> None:
-        super().__init__('gait_phase')
+    def __init__(self, node_name: str = 'gait_phase', **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
         config = config_dir()
         self.declare_parameter('rate', 50.0, describe('flipper/command rate (Hz)', True,
                                                       float_range=(1.0, 500.0)))

@@ -69,8 +69,8 @@ class MockParameters:
 
 
 class MockHardware(Node):
-    def __init__(self) -> None:
-        super().__init__('mock_hardware')
+    def __init__(self, node_name: str = 'mock_hardware', **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
         self.declare_parameter('link_path', '', describe(
             f"stable symlink to the pty clients open; '' = {MOCK_LINK}[_<robot>] "
             'for this namespace', True))

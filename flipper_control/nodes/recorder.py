@@ -41,8 +41,8 @@ class RecorderParameters:
 
 
 class Recorder(Node):
-    def __init__(self) -> None:
-        super().__init__('recorder')
+    def __init__(self, node_name: str = 'recorder', **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
         self.declare_parameter('topics', [''], describe(
             'topics to record; [""] (the default) records every topic discovered', True))
         self.declare_parameter('output', '', describe(

@@ -38,8 +38,8 @@ class ReplayParameters:
 
 
 class Replay(Node):
-    def __init__(self) -> None:
-        super().__init__('replay')
+    def __init__(self, node_name: str = 'replay', **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
         self.declare_parameter('bag', '', describe('bag folder or .mcap file', True))
         self.declare_parameter('rate', 1.0, describe('playback speed factor', True,
                                                      float_range=(0.01, 100.0)))

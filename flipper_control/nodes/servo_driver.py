@@ -78,8 +78,8 @@ class DriverParameters:
 
 
 class ServoDriver(LifecycleNode):
-    def __init__(self) -> None:
-        super().__init__('servo_driver')
+    def __init__(self, node_name: str = 'servo_driver', **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
         self._declare_parameters()
         declare_executor(self)
         self.params = read_parameters(self, DriverParameters)
