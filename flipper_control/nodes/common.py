@@ -2,6 +2,7 @@
 
 from collections.abc import Callable
 import ctypes
+import faulthandler
 from dataclasses import fields
 import os
 from pathlib import Path
@@ -178,7 +179,7 @@ def check_params_files(argv: list[str]) -> None:
                                      f'{{ros__parameters: {{...}}}} mappings')
 
 
-SPIN_PERIOD_S = 0.1   # the executor's wait; a stop signal wakes it at once (_wake_on_signal)
+SPIN_PERIOD_S = 0.1   # the executor's wait; a stop signal wakes it at once (_SignalWake)
 SUPERVISOR_PID_ENV = 'FLIPPER_SUPERVISOR_PID'   # set by bringup for its children
 PR_SET_PDEATHSIG = 1   # linux/prctl.h
 
@@ -206,16 +207,33 @@ def _install_stop_signals(stop: threading.Event) -> int:
     return read_end
 
 
-def _wake_on_signal(read_end: int, stop: threading.Event, guard) -> None:
-    """Python runs a handler only once the executor's wait returns: wake it from a thread."""
-    def watch() -> None:
-        os.read(read_end, 1)
-        stop.set()
-        try:
-            guard.trigger()
-        except InvalidHandle:   # the main thread saw the flag first and destroyed the node
-            pass
-    threading.Thread(target=watch, name='stop-signal', daemon=True).start()
+class _SignalWake:
+    """Wake the executor from a thread when a stop signal arrives.
+
+    Python runs a signal handler only once the executor's wait returns, so a thread reads
+    the wake-up pipe and triggers a guard condition. The trigger and the guard's destroy
+    share a lock, and the guard is destroyed before the node is: the thread never touches
+    an entity the main thread is destroying (the suspect of a destroy_node that never
+    returned, with the signals already ignored).
+    """
+
+    def __init__(self, node: Node, read_end: int, stop: threading.Event) -> None:
+        self._node, self._read_end, self._stop = node, read_end, stop
+        self._lock = threading.Lock()
+        self._guard = node.create_guard_condition(lambda: None)
+        threading.Thread(target=self._watch, name='stop-signal', daemon=True).start()
+
+    def _watch(self) -> None:
+        os.read(self._read_end, 1)
+        self._stop.set()
+        with self._lock:
+            if self._guard is not None:
+                self._guard.trigger()
+
+    def close(self) -> None:
+        with self._lock:
+            self._node.destroy_guard_condition(self._guard)
+            self._guard = None
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
@@ -261,32 +279,42 @@ def _spin(node: Node, stop: threading.Event, wakeup: int) -> None:
     """
     executor = _executor(node)
     executor.add_node(node)
-    _wake_on_signal(wakeup, stop, node.create_guard_condition(lambda: None))
+    wake = _SignalWake(node, wakeup, stop)
     until = getattr(node, 'done', None)
     try:
         while rclpy.ok() and not stop.is_set() and not (until is not None and until.is_set()):
             executor.spin_once(timeout_sec=SPIN_PERIOD_S)
     finally:
+        wake.close()
         executor.shutdown(timeout_sec=1.0)
 
 
 TEARDOWN_BOUND_S = 3.0   # after the park and pulses off: destroying the node and context
+HARD_EXIT_MARGIN_S = 2.0   # then the C-level backstop (faulthandler) if Python is stuck
 
 
 def finish_node(node: Node) -> None:
     """Run a node's own stop (park servos, close files, ...), then destroy it.
 
-    The one stop path for a node process, the in-process test rig and the container.
+    The one stop path for the in-process test rig and the container; a node process takes
+    the same two steps in _finish, with its signals ignored and the teardown bounded.
     """
-    getattr(node, 'finish', lambda: None)()
+    _own_finish(node)
     node.destroy_node()
 
 
-def _exit_when_overdue(bound_s: float, exit_code: Callable[[], int]) -> threading.Timer:
+def _own_finish(node: Node | None) -> None:
+    getattr(node, 'finish', lambda: None)()
+
+
+def _exit_when_overdue(bound_s: float, exit_code: Callable[[], int]) -> Callable[[], None]:
     """Exit the process anyway if the teardown has not ended within bound_s (and say so).
 
     The hardware is safe by then (finish() parked it and stopped pulses); what is left is
     rclpy and DDS freeing handles, which must not keep a node an operator cannot stop.
+    A Python thread says so and exits with the node's code; should the GIL never come
+    free, faulthandler's C watchdog dumps the stacks and exits 1 HARD_EXIT_MARGIN_S later.
+    Return the cancel of both.
     """
     def overdue() -> None:
         print(f'{Path(sys.argv[0]).name}: the teardown took longer than {bound_s:.0f} s '
@@ -296,7 +324,12 @@ def _exit_when_overdue(bound_s: float, exit_code: Callable[[], int]) -> threadin
     timer = threading.Timer(bound_s, overdue)
     timer.daemon = True
     timer.start()
-    return timer
+    faulthandler.dump_traceback_later(bound_s + HARD_EXIT_MARGIN_S, exit=True)
+
+    def cancel() -> None:
+        timer.cancel()
+        faulthandler.cancel_dump_traceback_later()
+    return cancel
 
 
 def _finish(node: Node | None) -> None:
@@ -305,10 +338,10 @@ def _finish(node: Node | None) -> None:
     # bounded (park_s <= 5 s), the teardown after it by TEARDOWN_BOUND_S.
     for number in (signal.SIGINT, signal.SIGTERM):
         signal.signal(number, signal.SIG_IGN)
-    if node is not None:
-        getattr(node, 'finish', lambda: None)()
-    overdue = _exit_when_overdue(TEARDOWN_BOUND_S, lambda: getattr(node, 'exit_code', 0))
+    _own_finish(node)
+    cancel_overdue = _exit_when_overdue(TEARDOWN_BOUND_S,
+                                        lambda: getattr(node, 'exit_code', 0))
     if node is not None:
         node.destroy_node()
     rclpy.try_shutdown()
-    overdue.cancel()
+    cancel_overdue()
