@@ -105,7 +105,8 @@ def graph():
 @pytest.fixture
 def probe(graph):
     """Yield the rig's probe node for one test; stop the nodes the test started after it."""
+    module_nodes = len(graph.nodes)   # a module fixture's node set stays up
     try:
         yield graph.probe
     finally:
-        graph.reset()
+        graph.reset(keep=module_nodes)

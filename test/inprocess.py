@@ -8,6 +8,7 @@ spin_until and spin_until_future wait on the rig when the probe is on it.
 """
 
 from collections.abc import Callable, Sequence
+from pathlib import Path
 import threading
 
 from rcl_interfaces.msg import Log
@@ -86,6 +87,13 @@ class InProcessGraph:
         ros_args = list(argv[list(argv).index('--ros-args') + 1:])
         return self.start(module.rsplit('.', 1)[1], *ros_args)
 
+    def start_set(self, run_dir: Path, *bringup_args: str) -> list[Node]:
+        """Build the node set bringup would start with these arguments, in its order."""
+        from flipper_control.tools.bringup import node_set
+
+        return [self.start_command(child.argv) for child in node_set(list(bringup_args),
+                                                                     run_dir)]
+
     def stop(self, node: Node) -> None:
         """Take a node off the executor (after its running callback ends), then finish it."""
         self.executor.remove_node(node)
@@ -112,9 +120,11 @@ class InProcessGraph:
                 raise TimeoutError(f'timed out after {timeout:.1f} s waiting for {what}')
         return result
 
-    def reset(self) -> None:
-        """Per test: stop the nodes it started and give the next test a fresh probe."""
-        for node in reversed(self.nodes):
+    def reset(self, keep: int = 0) -> None:
+        """Per test: stop the nodes it started (all but the first keep: the module's set),
+        forget the log and errors, and give the next test a fresh probe.
+        """
+        for node in reversed(self.nodes[keep:]):
             self.stop(node)
         self.log.clear()
         self.errors.clear()

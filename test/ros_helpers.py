@@ -244,3 +244,22 @@ def mock_on_pty(folder: Path, maestro):
     finally:
         server.stop()
         port.close()
+
+
+def run_main(main: Callable[[list[str]], int], *args: str) -> subprocess.CompletedProcess:
+    """Run a tool's main(argv) in this process, as a user's shell would see it.
+
+    stdout and stderr are captured, argparse's SystemExit is its exit code: the checks of
+    a subprocess run, without a Python start-up each (the exit codes of the executables
+    themselves keep a few subprocess tests).
+    """
+    import io
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(args))
+        except SystemExit as exit_:
+            code = exit_.code if isinstance(exit_.code, int) else (0 if exit_.code is None else 1)
+    return subprocess.CompletedProcess(['main', *args], code or 0, out.getvalue(),
+                                       err.getvalue())

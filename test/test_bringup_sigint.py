@@ -11,7 +11,7 @@ import time
 
 import pytest
 from ros_helpers import NodeProcess, spin_until
-from test_swim import Swimmer
+from swimmer import Swimmer
 
 from flipper_interfaces_msgs.msg import GaitParams
 

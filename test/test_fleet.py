@@ -13,7 +13,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 import pytest
 from ros_helpers import NodeProcess, spin_until, spin_until_future
 from std_srvs.srv import Trigger
-from test_swim import Swimmer
+from swimmer import Swimmer
 
 from flipper_control.hardware.pty_port import mock_link_path
 from flipper_control.namespace import (

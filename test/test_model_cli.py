@@ -1,4 +1,7 @@
-"""flipper_model as a user runs it: the installed executable, exit codes and outputs."""
+"""flipper_model as a user runs it: exit codes and outputs.
+
+Through main(argv) in this process; the installed executable itself in the last two tests.
+"""
 
 import csv
 import json
@@ -6,14 +9,24 @@ import shutil
 import subprocess
 
 import pytest
+from ros_helpers import run_main
 
 pytestmark = pytest.mark.system
 
 
 def run(*args: str) -> subprocess.CompletedProcess:
+    from flipper_control.tools.model_cli import main
+
+    return run_main(main, *args)
+
+
+def test_the_executable_exits_2_with_one_line_on_a_bad_value():
     executable = shutil.which('flipper_model')
     assert executable, 'flipper_model is not on PATH (source scripts/env.sh)'
-    return subprocess.run([executable, *args], capture_output=True, text=True, timeout=60)
+    result = subprocess.run([executable, 'eval', '--servo-deg', 'nan'], capture_output=True,
+                            text=True, timeout=60)
+    assert result.returncode == 2 and result.stderr.count('\n') == 1, result.stderr
+    assert '--servo-deg' in result.stderr and result.stdout == ''
 
 
 def test_eval_json_gives_si_fields():

@@ -1,28 +1,26 @@
-"""The real node set (bringup: mock, driver, gait, estimator) over DDS and the pty."""
+"""The real node set (bringup's: mock, driver, gait, estimator) over DDS and the pty.
+
+In this process (test/inprocess.py); flipperctl as the executable a user runs.
+"""
 
 import math
 import shutil
-import time
 
 from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import Twist, Vector3Stamped
 import pytest
-from rclpy.action import ActionClient
 from ros_helpers import (
-    DriverDiagnostics,
-    NodeProcess,
     spin_until,
     spin_until_future,
     wait_for_service,
 )
-from sensor_msgs.msg import JointState
+from swimmer import Swimmer
 
 from flipper_control.hardware.calibration import JOINTS
 from flipper_control.model.kinematics import servo_of_spread
 from flipper_control.phases import SWIMMING
 from flipper_interfaces_msgs.action import Swim
 from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate, GaitParams, GaitState
-from flipper_interfaces_msgs.srv import SetGait
 
 pytestmark = [pytest.mark.system, pytest.mark.timeout(120)]
 
@@ -32,71 +30,16 @@ SERVO_PUSH_S = 0.8 / 5.5          # forward presets' swing clipped to the 5.5 ra
 
 
 @pytest.fixture(scope='module')
-def bringup(tmp_path_factory):
+def node_set(graph, tmp_path_factory):
+    """Bringup's set (mock, driver, gait, estimator) in this process, for the module."""
     folder = tmp_path_factory.mktemp('bringup')
-    process = NodeProcess([shutil.which('bringup'), '--link', str(folder / 'maestro'),
-                           '--runs-dir', str(folder), '--no-record', '--no-foxglove'])
-    yield process
-    process.stop()
-
-
-class Swimmer:
-    """What a user sees: gait states, mock positions, estimates, diagnostics."""
-
-    def __init__(self, node, namespace: str = '') -> None:
-        self.node, self.namespace = node, namespace
-        self.states: list[GaitState] = []
-        self.mock: list[tuple[float, dict]] = []       # true shaft angles (the mock's)
-        self.reported: list[tuple[float, dict]] = []   # the driver's Get Position feedback
-        self.sources: set[int] = set()
-        self.diagnostics = DriverDiagnostics(node, namespace)
-        name = self.name
-        node.create_subscription(GaitState, name('flipper/gait_state'), self.states.append, 100)
-        node.create_subscription(JointState, name('mock/joint_states'), lambda m: self.mock.append(
-            (time.monotonic(), dict(zip(m.name, m.position)))), 100)
-        node.create_subscription(JointState, name('joint_states'), lambda m: self.reported.append(
-            (time.monotonic(), dict(zip(m.name, m.position)))), 100)
-        node.create_subscription(FlipperEstimate, name('flipper/estimate'),
-                                 lambda m: self.sources.add(m.source), 100)
-        self.swim = ActionClient(node, Swim, name('flipper/swim'))
-        self.set_gait = node.create_client(SetGait, name('flipper/set_gait'))
-
-    def name(self, relative: str) -> str:
-        """Return the robot's name for a relative topic or service (the test node is at /)."""
-        return f'{self.namespace}/{relative}' if self.namespace else relative
-
-    def ready(self) -> 'Swimmer':
-        spin_until(self.node, lambda: self.diagnostics.get('active') == 'True', 60.0,
-                   'servo_driver active under bringup')
-        assert self.swim.wait_for_server(timeout_sec=30.0)
-        wait_for_service(self.set_gait, 30.0)
-        self.call(GaitParams(mode=GaitParams.MODE_STOP))
-        spin_until(self.node, lambda: self.states and self.states[-1].phase == 0, 10.0, 'idle')
-        spin_until(self.node, lambda: len(self.mock) > 5, 10.0, 'mock/joint_states flowing')
-        return self
-
-    def call(self, params: GaitParams) -> SetGait.Response:
-        return spin_until_future(self.node, self.set_gait.call_async(
-            SetGait.Request(params=params)), 10.0, 'SetGait')
-
-    def send(self, preset: str, strokes: int, feedback: list | None = None):
-        goal = Swim.Goal(params=GaitParams(mode=GaitParams.MODE_SWIM, preset=preset),
-                         strokes=strokes)
-        handle = spin_until_future(self.node, self.swim.send_goal_async(
-            goal, feedback_callback=(lambda f: feedback.append(f.feedback)) if feedback is not None
-            else None), 10.0, 'goal acceptance')
-        assert handle.accepted
-        return handle
-
-    def observe(self, seconds: float) -> None:
-        """Keep taking messages for a fixed window: for checks that nothing changes in it."""
-        end = time.monotonic() + seconds
-        spin_until(self.node, lambda: time.monotonic() > end, seconds + 1.0)
+    return graph.start_set(folder, '--link', str(folder / 'maestro'), '--no-record',
+                           '--no-foxglove')
 
 
 @pytest.fixture
-def swimmer(bringup, ros_node):
-    return Swimmer(ros_node).ready()
+def swimmer(node_set, probe):
+    return Swimmer(probe).ready()
 
 
 def _phase_starts(states: list[GaitState]) -> list[tuple[float, int]]:
@@ -252,7 +195,7 @@ def test_a_swim_goal_is_validated_as_a_swim_before_acceptance(swimmer):
     assert not handle.accepted
 
 
-def test_a_current_beyond_any_river_is_ignored_and_every_node_stays_up(swimmer, bringup):
+def test_a_current_beyond_any_river_is_ignored_and_every_node_stays_up(swimmer, graph):
     water = swimmer.node.create_publisher(Vector3Stamped, 'water_current', 10)
     spin_until(swimmer.node, lambda: water.get_subscription_count() >= 2, 10.0, 'subscribers')
     for x in (-1e16, 1e300, -21.0):   # found by bench/fuzz.py: the estimator died on 1e16
@@ -263,7 +206,7 @@ def test_a_current_beyond_any_river_is_ignored_and_every_node_stays_up(swimmer, 
     swimmer.sources.clear()
     spin_until(swimmer.node, lambda: len(swimmer.states) > count + 5 and swimmer.sources,
                5.0, 'gait states and estimates still coming')
-    assert bringup.process.poll() is None, bringup.output()
+    graph.assert_healthy()
     swimmer.node.destroy_publisher(water)
 
 

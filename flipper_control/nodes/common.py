@@ -2,8 +2,8 @@
 
 from collections.abc import Callable
 import ctypes
-import faulthandler
 from dataclasses import fields
+import faulthandler
 import os
 from pathlib import Path
 import signal
@@ -16,7 +16,6 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import (
-    InvalidHandle,
     InvalidParameterTypeException,
     InvalidParameterValueException,
 )

@@ -87,6 +87,19 @@ def children(args: argparse.Namespace, run_dir: Path) -> list[Child]:
     return result
 
 
+def node_set(argv: list[str], run_dir: Path) -> list[Child]:
+    """Return the nodes bringup would start for argv, in its start order (mock first).
+
+    The in-process test rig builds the same set from these command lines.
+    ValueError says why the arguments cannot start a set, as bringup would.
+    """
+    args = _parser().parse_args(argv)
+    problem = check_arguments(args)
+    if problem:
+        raise ValueError(problem)
+    return children(args, run_dir)
+
+
 def foxglove_address(run_dir: Path) -> str | None:
     """Return the live view's ws:// address once foxglove_server serves, else None."""
     try:
