@@ -63,6 +63,10 @@ class InProcessGraph:
             except Exception as error:   # a node process would have died of it
                 self.errors.append(error)
 
+    def log_text(self) -> str:
+        """Return the /rosout lines of this graph's nodes so far, one per line."""
+        return '\n'.join(m.msg for m in self.log)
+
     def assert_healthy(self) -> None:
         """No callback of any node raised (as `process.poll() is None` for a process)."""
         assert not self.errors, f'a callback raised: {self.errors!r}'
@@ -121,8 +125,9 @@ class InProcessGraph:
         return result
 
     def reset(self, keep: int = 0) -> None:
-        """Per test: stop the nodes it started (all but the first keep: the module's set),
-        forget the log and errors, and give the next test a fresh probe.
+        """Per test: stop the nodes it started, forget the log, give a fresh probe.
+
+        The first `keep` nodes (a module fixture's set) stay up.
         """
         for node in reversed(self.nodes[keep:]):
             self.stop(node)

@@ -1,4 +1,7 @@
-"""recorder and replay as processes: record the mock swim, replay it, survive kill -9."""
+"""recorder and replay: record the mock swim and replay it, survive kill -9 and SIGTERM.
+
+In this process (test/inprocess.py); as processes for the signals and exit codes.
+"""
 
 import math
 import signal
@@ -13,10 +16,10 @@ from ros_helpers import (
     DriverDiagnostics,
     executable,
     NodeProcess,
+    run_main,
     spin_until,
     spin_until_future,
     wait_for_output,
-    wait_for_path,
 )
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -35,41 +38,42 @@ def _rising_edges(times, values, threshold: float) -> list[float]:
             if v0 < threshold <= v]
 
 
-def test_record_the_mock_swim_and_replay_it_onto_a_fresh_driver(ros_node, tmp_path):
+def _replay(graph, *ros_args: str):
+    """Play a bag in this process to its end; return the replay node (exit_code, its log)."""
+    replay = graph.start('replay', *ros_args)
+    graph.wait_until(replay.done.is_set, 60.0, 'the replay to end')
+    graph.wait_until(lambda: 'replay finished' in graph.log_text(), 5.0, 'its summary')
+    return replay
+
+
+def test_record_the_mock_swim_and_replay_it_onto_a_fresh_driver(graph, probe, tmp_path):
     bag = tmp_path / 'swim_bag'
     topics = '[/flipper/command,/joint_states,/flipper/gait_state,/flipper/estimate]'
-    with NodeProcess([executable('bringup'), '--link', str(tmp_path / 'm1'), '--runs-dir',
-                      str(tmp_path), '--no-foxglove']):
-        recorder = NodeProcess([executable('recorder'), '--ros-args', '-p', f'output:={bag}',
-                                '-p', f'topics:={topics}'])
-        actions = NodeProcess([executable('recorder'), '--ros-args', '-p',
-                               f'output:={tmp_path / "action_bag"}', '-p',
-                               'include_hidden_topics:=true', '-p', 'topics:=[/flipper/swim/'
-                               '_action/feedback,/flipper/swim/_action/status]'])
-        client = ActionClient(ros_node, Swim, 'flipper/swim')
-        assert client.wait_for_server(timeout_sec=60)
-        spin_until(ros_node, lambda: 'recording /flipper/command' in recorder.output(), 30.0,
-                   'the recorder to subscribe')
-        # driver, estimator and recorder: the recorder's subscription is known to the graph
-        spin_until(ros_node, lambda: ros_node.count_subscribers('/flipper/command') >= 3, 10.0,
-                   'three subscribers on /flipper/command')
-        end = time.monotonic() + 0.5   # and matched: gait_phase publishes at 50 Hz meanwhile
-        spin_until(ros_node, lambda: time.monotonic() > end, 2.0)
-        goal = Swim.Goal(params=GaitParams(mode=GaitParams.MODE_SWIM, preset='forward_85'),
-                         strokes=3)
-        handle = spin_until_future(ros_node, client.send_goal_async(goal), 10.0, 'accept')
-        spin_until_future(ros_node, handle.get_result_async(), 30.0, 'swim result')
-        assert recorder.stop() == 0
-        assert 'bag closed' in recorder.output(), recorder.output()
-        assert 'dropped 0' in recorder.output()
-        assert actions.stop() == 0
+    run_dir = tmp_path / 'run-set'
+    node_set = graph.start_set(run_dir, '--link', str(tmp_path / 'm1'), '--no-foxglove')
+    recorder = graph.start('recorder', '-p', f'output:={bag}', '-p', f'topics:={topics}',
+                           '-r', '__node:=swim_recorder')
+    actions = graph.start('recorder', '-p', f'output:={tmp_path / "action_bag"}', '-p',
+                          'include_hidden_topics:=true', '-p', 'topics:=[/flipper/swim/'
+                          '_action/feedback,/flipper/swim/_action/status]',
+                          '-r', '__node:=action_recorder')
+    client = ActionClient(probe, Swim, 'flipper/swim')
+    assert client.wait_for_server(timeout_sec=30)
+    graph.wait_until(lambda: 'recording /flipper/command' in graph.log_text(), 30.0,
+                     'the recorder to subscribe')
+    goal = Swim.Goal(params=GaitParams(mode=GaitParams.MODE_SWIM, preset='forward_85'),
+                     strokes=3)
+    handle = spin_until_future(probe, client.send_goal_async(goal), 10.0, 'accept')
+    spin_until_future(probe, handle.get_result_async(), 30.0, 'swim result')
+    for node in (recorder, actions, *reversed(node_set)):
+        graph.stop(node)
+    assert 'bag closed' in graph.log_text() and 'dropped 0' in graph.log_text(), graph.log_text()
     feedback = [deserialize_message(m.data, message_class(m.type_name)) for m in BagReader(
         tmp_path / 'action_bag').messages({'/flipper/swim/_action/feedback'})]
-    assert {f.feedback.stroke for f in feedback} >= {1, 2, 3}, actions.output()
+    assert {f.feedback.stroke for f in feedback} >= {1, 2, 3}, graph.log_text()
     assert assert_rosbag2_reads(tmp_path / 'action_bag') >= len(feedback)
     assert assert_rosbag2_reads(bag) > 100            # an independent rosbag2 reader agrees
-    [run_bag] = tmp_path.glob('run-*/bag')            # and on what bringup recorded
-    assert assert_rosbag2_reads(run_bag) > 100
+    assert assert_rosbag2_reads(run_dir / 'bag') > 100   # and on what the set recorded
     recorded = [m for m in BagReader(bag).messages({'/flipper/command'})]
     commands = [deserialize_message(m.data, FlipperCommand) for m in recorded]
     times = [m.log_time_ns / 1e9 for m in recorded]
@@ -84,22 +88,18 @@ def test_record_the_mock_swim_and_replay_it_onto_a_fresh_driver(ros_node, tmp_pa
 
     link = tmp_path / 'm2'
     seen: list[tuple[float, float]] = []
-    driver = DriverDiagnostics(ros_node)
-    ros_node.create_subscription(JointState, 'mock/joint_states', lambda m: seen.append(
+    driver = DriverDiagnostics(probe)
+    probe.create_subscription(JointState, 'mock/joint_states', lambda m: seen.append(
         (time.monotonic(), dict(zip(m.name, m.position)).get('left_spread_servo', math.nan))), 100)
-    with NodeProcess([executable('mock_hardware'), '--ros-args', '-p', f'link_path:={link}']):
-        wait_for_path(link)
-        with NodeProcess([executable('servo_driver'), '--ros-args', '-p', f'port:={link}', '-p',
-                          'autostart:=true', '-p', 'command_timeout_s:=1.0',
-                          '-p', 'use_sim_time:=true']):   # the bag's /clock: stamps match
-            spin_until(ros_node, lambda: seen and driver.get('active') == 'True', 30.0,
-                       'the fresh mock and the driver active')
-            replay = NodeProcess([executable('replay'), '--ros-args', '-p', f'bag:={bag}', '-p',
-                                  'topics:=[/flipper/command]', '-p',
-                                  'delay_s:=3.0'])   # the driver matches it, under load too
-            spin_until(ros_node, lambda: replay.process.poll() is not None, 60.0, 'replay end')
-            assert replay.process.returncode == 0, replay.output()
-            assert f'{len(recorded)} messages published' in replay.output()
+    graph.start('mock_hardware', '-p', f'link_path:={link}')
+    graph.start('servo_driver', '-p', f'port:={link}', '-p', 'autostart:=true', '-p',
+                'command_timeout_s:=1.0', '-p', 'use_sim_time:=true')   # the bag's /clock
+    spin_until(probe, lambda: seen and driver.get('active') == 'True', 30.0,
+               'the fresh mock and the driver active')
+    graph.log.clear()
+    replay = _replay(graph, '-p', f'bag:={bag}', '-p', 'topics:=[/flipper/command]')
+    assert replay.exit_code == 0, graph.log_text()
+    assert f'{len(recorded)} messages published' in graph.log_text()
     replayed_times = [t for t, _ in seen]
     replayed_edges = _rising_edges(replayed_times, [0.0 if math.isnan(v) else v
                                                     for _, v in seen], 0.3)
@@ -200,7 +200,7 @@ def test_replay_of_a_damaged_bag_plays_the_rest_says_what_was_lost_and_ends(tmp_
     assert 1500 < published < 2000   # all but one chunk and the cut tail
 
 
-def test_unknown_schema_is_skipped_with_a_warning(ros_node, tmp_path):
+def test_unknown_schema_is_skipped_with_a_warning(graph, probe, tmp_path):
     from mcap.writer import Writer
     from std_msgs.msg import String as StdString
 
@@ -220,16 +220,15 @@ def test_unknown_schema_is_skipped_with_a_warning(ros_node, tmp_path):
                                serialize_message(StdString(data=f'hi {i}')), 0)
         writer.finish()
     got = []
-    ros_node.create_subscription(StdString, 'mixed_chatter', got.append, 10)
-    replay = NodeProcess([executable('replay'), '--ros-args', '-p', f'bag:={path}'])
-    spin_until(ros_node, lambda: replay.process.poll() is not None, 60.0, 'replay end')
-    assert replay.process.returncode == 0
-    assert "skipping /ghost: type 'ghost_msgs/msg/Ghost' is not installed" in replay.output()
-    assert "skipped {'/ghost': 5}" in replay.output()
-    spin_until(ros_node, lambda: len(got) >= 1, 5.0, 'the known topic')
+    probe.create_subscription(StdString, 'mixed_chatter', got.append, 10)
+    replay = _replay(graph, '-p', f'bag:={path}')
+    assert replay.exit_code == 0
+    assert "skipping /ghost: type 'ghost_msgs/msg/Ghost' is not installed" in graph.log_text()
+    assert "skipped {'/ghost': 5}" in graph.log_text()
+    spin_until(probe, lambda: len(got) >= 5, 5.0, 'the known topic')
 
 
-def test_replay_rate_remap_and_clock(ros_node, tmp_path):
+def test_replay_rate_remap_and_clock(graph, probe, tmp_path):
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
 
@@ -242,15 +241,13 @@ def test_replay_rate_remap_and_clock(ros_node, tmp_path):
                      100_000_000_000 + i * 100_000_000)
     writer.close()
     arrivals, clocks = [], []
-    ros_node.create_subscription(String, 'replayed', lambda m: arrivals.append(
+    probe.create_subscription(String, 'replayed', lambda m: arrivals.append(
         (time.monotonic(), m.data)), 100)
-    ros_node.create_subscription(Clock, '/clock', lambda m: clocks.append(
+    probe.create_subscription(Clock, '/clock', lambda m: clocks.append(
         m.clock.sec + m.clock.nanosec * 1e-9), 100)
-    replay = NodeProcess([executable('replay'), '--ros-args', '-p', f'bag:={tmp_path / "bag"}',
-                          '-p', 'rate:=2.0', '-p', "remap:=['/chatter:=/replayed']",
-                          '-p', 'start_offset_s:=0.5'])
-    spin_until(ros_node, lambda: replay.process.poll() is not None, 60.0, 'replay end')
-    spin_until(ros_node, lambda: len(arrivals) >= 15, 5.0, 'the replayed messages')
+    _replay(graph, '-p', f'bag:={tmp_path / "bag"}', '-p', 'rate:=2.0',
+            '-p', "remap:=['/chatter:=/replayed']", '-p', 'start_offset_s:=0.5')
+    spin_until(probe, lambda: len(arrivals) >= 15, 5.0, 'the replayed messages')
     assert [data for _, data in arrivals] == [str(i) for i in range(5, 20)]
     span = arrivals[-1][0] - arrivals[0][0]
     assert span == pytest.approx(1.4 / 2.0, abs=0.1)        # 1.4 s of bag at rate 2
@@ -287,11 +284,11 @@ def test_replay_uses_the_recorded_qos_and_standard_remapping(ros_node, tmp_path)
         assert replay.process.poll() is None
 
 
-def test_a_bag_written_by_rosbags_is_shown_and_replayed_onto_the_mock(ros_node, tmp_path):
-    import subprocess
-
+def test_a_bag_written_by_rosbags_is_shown_and_replayed_onto_the_mock(graph, probe, tmp_path):
     from rosbags.rosbag2 import StoragePlugin, Writer
     from test_bag_rosbag2 import _typestore
+
+    from flipper_control.tools.flipper_bag import main as flipper_bag
 
     bag, start_ns = tmp_path / 'foreign', time.time_ns()   # stamps on the driver's clock
     spreads = [0.4, 1.6, 0.4, 1.6]   # total spread: the servo gets 0.2, 0.8, 0.2, 0.8 rad
@@ -305,22 +302,19 @@ def test_a_bag_written_by_rosbags_is_shown_and_replayed_onto_the_mock(ros_node, 
             command.header.stamp.sec, command.header.stamp.nanosec = divmod(stamp, 10**9)
             command.left.spread_angle = command.right.spread_angle = spreads[index // 50]
             writer.write(connection, stamp, serialize_message(command))
-    info = subprocess.run([executable('flipper_bag'), 'info', str(bag)], capture_output=True,
-                          text=True, timeout=60)
+    info = run_main(flipper_bag, 'info', str(bag))
     assert info.returncode == 0 and '/flipper/command' in info.stdout and '200' in info.stdout
     link = tmp_path / 'm'
     seen: list[tuple[float, float]] = []
-    ros_node.create_subscription(JointState, 'joint_states', lambda m: seen.append(
+    probe.create_subscription(JointState, 'joint_states', lambda m: seen.append(
         (time.monotonic(), dict(zip(m.name, m.position))['left_spread_servo'])), 100)
-    with NodeProcess([executable('mock_hardware'), '--ros-args', '-p', f'link_path:={link}']):
-        wait_for_path(link)
-        with NodeProcess([executable('servo_driver'), '--ros-args', '-p', f'port:={link}', '-p',
-                          'autostart:=true', '-p', 'use_sim_time:=true']):
-            spin_until(ros_node, lambda: seen, 30.0, 'the driver feedback')
-            replay = NodeProcess([executable('replay'), '--ros-args', '-p', f'bag:={bag}'])
-            spin_until(ros_node, lambda: replay.process.poll() is not None, 60.0, 'replay end')
-            assert replay.process.returncode == 0, replay.output()
-            assert '200 messages published' in replay.output()
+    graph.start('mock_hardware', '-p', f'link_path:={link}')
+    graph.start('servo_driver', '-p', f'port:={link}', '-p', 'autostart:=true', '-p',
+                'use_sim_time:=true')
+    spin_until(probe, lambda: seen, 30.0, 'the driver feedback')
+    replay = _replay(graph, '-p', f'bag:={bag}')
+    assert replay.exit_code == 0, graph.log_text()
+    assert '200 messages published' in graph.log_text()
     levels = [round(v, 1) for _, v in seen if not math.isnan(v)]
     plateaus = [v for i, v in enumerate(levels) if i == 0 or v != levels[i - 1]]
     held = [v for v in plateaus if v in (0.2, 0.8)]

@@ -1,10 +1,10 @@
-"""The estimator node's numbers: commanded and measured sources against the model itself."""
+"""The estimator node's numbers (in this process): commanded and measured against the model."""
 
 import math
 
 from geometry_msgs.msg import Vector3Stamped
 import pytest
-from ros_helpers import executable, NodeProcess, spin_until, wait_for_publisher
+from ros_helpers import spin_until, wait_for_publisher
 from sensor_msgs.msg import JointState
 
 from flipper_control.hardware.calibration import JOINTS
@@ -30,12 +30,13 @@ def _assert_side_matches(side, expected: dict) -> None:
 
 
 @pytest.fixture
-def estimator(ros_node):
-    with NodeProcess([executable('estimator')]) as process:
-        received: list[FlipperEstimate] = []
-        ros_node.create_subscription(FlipperEstimate, 'flipper/estimate', received.append, 50)
-        wait_for_publisher(ros_node, 'flipper/estimate', 30.0)
-        yield ros_node, received, process
+def estimator(graph, probe):
+    """Start the estimator in this process; return the probe, its estimates and the graph."""
+    graph.start('estimator')
+    received: list[FlipperEstimate] = []
+    probe.create_subscription(FlipperEstimate, 'flipper/estimate', received.append, 50)
+    wait_for_publisher(probe, 'flipper/estimate', 30.0)
+    return probe, received, graph
 
 
 def test_commanded_spreads_and_swing_rates_give_the_models_estimate(estimator):
@@ -85,22 +86,22 @@ def test_measured_servo_angles_and_swing_rate_from_two_readings(estimator):
 
 
 def test_a_command_outside_the_spread_range_is_rejected_and_counted(estimator):
-    node, received, process = estimator
+    node, received, graph = estimator
     publisher = node.create_publisher(FlipperCommand, 'flipper/command', 10)
     command = FlipperCommand()
     command.left.spread_angle = 4.0   # > pi
-    spin_until(node, lambda: publisher.publish(command) or 'so far)' in process.output(),
+    spin_until(node, lambda: publisher.publish(command) or 'so far)' in graph.log_text(),
                30.0, 'the rejection logged')
     assert not [e for e in received if e.source == FlipperEstimate.SOURCE_COMMANDED]
     assert 'flipper/command ignored: missing, NaN, inf or out-of-range values (1 so far)' \
-        in process.output()
+        in graph.log_text()
 
 
 def test_a_water_current_in_another_frame_is_refused_not_used_untransformed(estimator):
-    node, received, process = estimator
+    node, received, graph = estimator
     water = node.create_publisher(Vector3Stamped, 'water_current', 10)
     message = Vector3Stamped()
     message.header.frame_id, message.vector.x = 'world', -0.3
-    spin_until(node, lambda: water.publish(message) or 'so far)' in process.output(), 30.0,
+    spin_until(node, lambda: water.publish(message) or 'so far)' in graph.log_text(), 30.0,
                'the refusal logged')
-    assert "water_current ignored: frame 'world' is not 'base_link'" in process.output()
+    assert "water_current ignored: frame 'world' is not 'base_link'" in graph.log_text()

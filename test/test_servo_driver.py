@@ -248,8 +248,8 @@ def test_garbage_and_slow_answers_do_not_crash_the_driver(rig):
 
 def _logged(graph, text: str) -> str:
     """Wait for a line of the graph's /rosout that holds text; return the whole log."""
-    graph.wait_until(lambda: any(text in m.msg for m in graph.log), 10.0, f'{text!r} logged')
-    return '\n'.join(m.msg for m in graph.log)
+    return graph.wait_until(lambda: text in graph.log_text() and graph.log_text(), 10.0,
+                            f'{text!r} logged')
 
 
 def test_configure_fails_cleanly_on_a_missing_port(graph, probe, tmp_path):
