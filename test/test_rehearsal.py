@@ -4,17 +4,16 @@ The mock integrates the body from its simulated servo shafts with the model the 
 uses (model/body.py). The prediction assumes the commanded swing; the shafts lag it (first
 order, 50 ms) and the first push of a swim snaps the swing from neutral back to -A/2 at full
 servo speed, so the comparison starts at the end of the first stroke, from the mock body's
-own speed there, with a gait slow enough for the servo to follow (docs/visualization.md). In
-its own module so that no other bringup shares the ROS domain.
+own speed there, with a gait slow enough for the servo to follow (docs/visualization.md). The
+set runs in this process (test/inprocess.py).
 """
 
 import math
-import shutil
 
 from nav_msgs.msg import Odometry
 import pytest
 from rclpy.action import ActionClient
-from ros_helpers import NodeProcess, spin_until, spin_until_future, wait_for_service
+from ros_helpers import spin_until, spin_until_future, wait_for_service
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -34,12 +33,11 @@ STROKES = 4
 
 
 @pytest.fixture(scope='module')
-def rehearsal(tmp_path_factory):
+def rehearsal(graph, tmp_path_factory):
+    """Bringup's set in this process, for the module."""
     folder = tmp_path_factory.mktemp('rehearsal')
-    process = NodeProcess([shutil.which('bringup'), '--link', str(folder / 'maestro'),
-                           '--runs-dir', str(folder), '--no-record', '--no-foxglove'])
-    yield process
-    process.stop(timeout=10.0)
+    return graph.start_set(folder, '--link', str(folder / 'maestro'), '--no-record',
+                           '--no-foxglove')
 
 
 def _swim(node, params: GaitParams, odometry: list, states: list) -> Swim.Result:
@@ -80,18 +78,18 @@ def _integrated(geometry, shafts: list[JointState]) -> float:
     return body.pose.x
 
 
-def test_the_mock_body_is_the_models_body_and_the_prediction_the_model(rehearsal, ros_node):
+def test_the_mock_body_is_the_models_body_and_the_prediction_the_model(rehearsal, probe):
     odometry: list[Odometry] = []
     states: list[GaitState] = []
     shafts: list[JointState] = []
-    ros_node.create_subscription(Odometry, 'mock/odometry', odometry.append, 500)
-    ros_node.create_subscription(GaitState, 'flipper/gait_state', states.append, 100)
-    ros_node.create_subscription(JointState, 'mock/joint_states', shafts.append, 500)
+    probe.create_subscription(Odometry, 'mock/odometry', odometry.append, 500)
+    probe.create_subscription(GaitState, 'flipper/gait_state', states.append, 100)
+    probe.create_subscription(JointState, 'mock/joint_states', shafts.append, 500)
     spread = math.radians(85)
     # Kept-open recovery (the spread servo never moves); a swing the servo can follow.
     stroke = StrokeParams(spread, spread, spread, swing_amplitude=0.8, push_velocity=2.0,
                           recover_velocity=0.5, glide_duration=0.3)
-    result = _swim(ros_node, GaitParams(mode=GaitParams.MODE_SWIM, **{
+    result = _swim(probe, GaitParams(mode=GaitParams.MODE_SWIM, **{
         name: getattr(stroke, name) for name in STROKE_FIELDS}), odometry, states)
     assert result.strokes_completed == STROKES
     geometry = load_geometry()
@@ -103,7 +101,7 @@ def test_the_mock_body_is_the_models_body_and_the_prediction_the_model(rehearsal
     at_rest = max(_seconds(m.header.stamp) for m in odometry
                   if m.pose.pose.position.x == 0.0 and m.twist.twist.linear.x == 0.0)
     end = _stroke_starts(states)[STROKES] + sum(stroke.durations)
-    spin_until(ros_node, lambda: _seconds(odometry[-1].header.stamp) > end, 10.0, 'the end')
+    spin_until(probe, lambda: _seconds(odometry[-1].header.stamp) > end, 10.0, 'the end')
     window = [m for m in shafts if at_rest <= _seconds(m.header.stamp) <= end]
     swum = {_seconds(m.header.stamp): m.pose.pose.position.x for m in odometry}
     mock = swum[_seconds(window[-1].header.stamp)]
@@ -116,10 +114,10 @@ def test_the_mock_body_is_the_models_body_and_the_prediction_the_model(rehearsal
     assert abs(final.position.y) < 1e-6 and abs(final.orientation.z) < 1e-6   # symmetric
 
 
-def test_a_left_turn_turns_the_mock_body_left(rehearsal, ros_node):
+def test_a_left_turn_turns_the_mock_body_left(rehearsal, probe):
     odometry: list[Odometry] = []
-    ros_node.create_subscription(Odometry, 'mock/odometry', odometry.append, 100)
-    _swim(ros_node, GaitParams(mode=GaitParams.MODE_SWIM, preset='turn_left_85'), odometry, [])
+    probe.create_subscription(Odometry, 'mock/odometry', odometry.append, 100)
+    _swim(probe, GaitParams(mode=GaitParams.MODE_SWIM, preset='turn_left_85'), odometry, [])
     end = odometry[-1]
     yaw = 2 * math.atan2(end.pose.pose.orientation.z, end.pose.pose.orientation.w)
     assert yaw > 0.0 and end.pose.pose.position.y > 0.0

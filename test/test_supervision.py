@@ -13,6 +13,7 @@ import time
 
 import pytest
 from ros_helpers import executable, NodeProcess, spin_until
+from stop_rounds import stop_round, TrafficWatch
 from swimmer import Swimmer
 
 from flipper_interfaces_msgs.msg import GaitParams
@@ -161,46 +162,10 @@ def test_sigkill_of_bringup_stops_every_node_and_the_driver_parks(ros_node, tmp_
     assert all(abs(powered[-1][name]) < 0.02 for name in powered[-1]), f'not parked: {powered[-1]}'
 
 
-def test_every_node_exits_0_on_sigint_and_sigterm_20_times_in_a_row(ros_node, tmp_path):
-    from sensor_msgs.msg import JointState
-
-    from flipper_interfaces_msgs.msg import FlipperEstimate
-    heard: dict[str, float] = {}   # topic -> newest header stamp (s, wall clock)
-
-    def hear(topic: str):
-        def on_message(message) -> None:
-            heard[topic] = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
-        return on_message
-
-    ros_node.create_subscription(FlipperEstimate, 'flipper/estimate', hear('estimate'), 10)
-    ros_node.create_subscription(JointState, 'joint_states', hear('joints'), 10)
-    params = Path(__file__).resolve().parents[1] / 'config' / 'flipper_params.yaml'
-    link = tmp_path / 'maestro'
+def test_every_node_exits_0_on_sigint_and_on_sigterm_while_messages_flow(ros_node, tmp_path):
+    # One round per signal; bench/stop_rounds.py repeats them (docs/benchmarks.md).
+    watch = TrafficWatch(ros_node)
     failures = []
-    for round_number in range(20):
-        started = time.time()
-        nodes = {
-            'mock_hardware': NodeProcess([executable('mock_hardware'), '--ros-args', '-p',
-                                          f'link_path:={link}']),
-            'servo_driver': NodeProcess([executable('servo_driver'), '--ros-args',
-                                         '--params-file', str(params), '-p', f'port:={link}',
-                                         '-p', 'autostart:=true']),
-            'gait_phase': NodeProcess([executable('gait_phase')]),
-            'estimator': NodeProcess([executable('estimator')]),
-            'recorder': NodeProcess([executable('recorder'), '--ros-args', '-p',
-                                     f'output:={tmp_path / f"bag{round_number}"}']),
-        }
-        try:   # stop while messages flow: the estimator and recorder are taking them
-            spin_until(ros_node, lambda started=started: min(
-                heard.get('estimate', 0), heard.get('joints', 0)) > started, 30.0,
-                'traffic from this round')
-        finally:
-            sig = signal.SIGINT if round_number % 2 else signal.SIGTERM
-            for node in nodes.values():
-                node.process.send_signal(sig)
-            for name, node in nodes.items():
-                code = node.stop(timeout=10.0, signal_first=False)
-                if code != 0 or 'Traceback' in node.output():
-                    failures.append(f'round {round_number} {sig.name} {name} exit {code}: '
-                                    f'{node.output()[-600:]}')
+    for round_number, stop_signal in enumerate((signal.SIGTERM, signal.SIGINT)):
+        failures += stop_round(watch, tmp_path, round_number, stop_signal)[0]
     assert not failures, '\n'.join(failures)
