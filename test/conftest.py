@@ -5,6 +5,12 @@ import os
 from pathlib import Path
 import random
 
+# Every test fails that leaves a process of this session running (test/process_guard.py).
+from process_guard import (  # noqa: F401 (hooks, found by name)
+    pytest_runtest_setup,
+    pytest_runtest_teardown,
+    pytest_sessionfinish,
+)
 import pytest
 
 _DOMAIN_LOCK_DIR = Path('/tmp/flipper_control_domains')
@@ -110,3 +116,17 @@ def probe(graph):
         yield graph.probe
     finally:
         graph.reset(keep=module_nodes)
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    """Start each selected module's background job (start_in_background), e.g. a build.
+
+    It runs at the lowest CPU priority while the other tests run; the module's test then
+    collects its result.
+    """
+    started = set()
+    for item in session.items:
+        start = getattr(item.module, 'start_in_background', None)
+        if start is not None and item.module not in started:
+            started.add(item.module)
+            start()

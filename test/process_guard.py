@@ -14,11 +14,17 @@ import signal
 import pytest
 
 SESSION_ENV = 'FLIPPER_TEST_SESSION'
+# A job started for the session in the background (the workspace build) carries this; the
+# test that owns it waits for it and kills it on failure.
+BACKGROUND_ENV = 'FLIPPER_TEST_BACKGROUND'
 os.environ.setdefault(SESSION_ENV, str(os.getpid()))
 
 
-def _ours(pid: int) -> str | None:
-    """Return a live process's command line if it carries this session's marks, else None."""
+def _ours(pid: int, background: bool = False) -> str | None:
+    """Return a live process's command line if it carries this session's marks, else None.
+
+    A background job's processes count only if background is set.
+    """
     try:
         environ = Path(f'/proc/{pid}/environ').read_bytes().split(b'\0')
         if Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0] == 'Z':
@@ -30,15 +36,17 @@ def _ours(pid: int) -> str | None:
     marks = {f'{SESSION_ENV}={os.environ[SESSION_ENV]}'.encode()}
     if 'ROS_DOMAIN_ID' in os.environ:
         marks.add(f'ROS_DOMAIN_ID={os.environ["ROS_DOMAIN_ID"]}'.encode())
+    if not background and f'{BACKGROUND_ENV}=1'.encode() in environ:
+        return None
     return cmdline if marks & set(environ) else None
 
 
-def session_processes() -> dict[int, str]:
+def session_processes(background: bool = False) -> dict[int, str]:
     """PID -> command line of every live process of this test session but pytest itself."""
     found = {}
     for entry in Path('/proc').iterdir():
         if entry.name.isdigit() and int(entry.name) != os.getpid():
-            if (cmdline := _ours(int(entry.name))) is not None:
+            if (cmdline := _ours(int(entry.name), background)) is not None:
                 found[int(entry.name)] = cmdline
     return found
 
@@ -79,9 +87,9 @@ def pytest_runtest_teardown(item: pytest.Item, nextitem: pytest.Item | None):
         _kill(overdue)
         for pid in overdue:
             _pending.pop(pid, None)
-        raise AssertionError('processes left running (killed now): ' + '; '.join(
+        pytest.fail('processes left running (killed now): ' + '; '.join(
             f'pid {pid} started in {test}: {cmdline}'
-            for pid, (test, cmdline) in overdue.items()))
+            for pid, (test, cmdline) in overdue.items()), pytrace=False)
     return result
 
 
@@ -89,3 +97,8 @@ def _module_scoped_fixtures_active(item: pytest.Item) -> bool:
     """Whether a fixture of module or wider scope (one that may own a process) is in use."""
     return any(defs[-1].scope in ('module', 'package', 'session')
                for name, defs in item._fixtureinfo.name2fixturedefs.items() if defs)
+
+
+def pytest_sessionfinish(session: pytest.Session) -> None:
+    """Kill whatever of the session is still running when pytest ends (already reported)."""
+    _kill(session_processes(background=True))

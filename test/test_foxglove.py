@@ -1,16 +1,14 @@
 """The live view against an independent Foxglove client: channels, CDR payloads, operator input.
 
-bringup with the mock and foxglove_server on a free port; the client is Foxglove's own
-protocol client and CDR codec (test/foxglove_peer.py). In its own module so that no other
-bringup shares the ROS domain while it runs.
+bringup's set with the mock and foxglove_server on a free port, in this process
+(test/inprocess.py); the client is Foxglove's own protocol client and CDR codec
+(test/foxglove_peer.py), in its own process.
 """
-
-import shutil
 
 from foxglove_peer import FoxgloveClient, TWIST_DEFINITION
 from geometry_msgs.msg import Twist
 import pytest
-from ros_helpers import executable, NodeProcess, spin_until, wait_for
+from ros_helpers import executable, spin_until, wait_for
 
 from flipper_control.hardware.calibration import JOINTS
 from flipper_control.tools.bringup import foxglove_address
@@ -32,24 +30,21 @@ SCENE_CHANNELS = {'/flipper/transforms': 'foxglove.FrameTransforms',
 
 
 @pytest.fixture(scope='module')
-def live(tmp_path_factory):
+def live(graph, tmp_path_factory):
+    """Bringup's set with the live view on a free port, in this process; a client on it."""
     folder = tmp_path_factory.mktemp('live')
-    process = NodeProcess([shutil.which('bringup'), '--link', str(folder / 'maestro'),
-                           '--runs-dir', str(folder), '--no-record', '--foxglove-port', '0'])
+    graph.start_set(folder, '--link', str(folder / 'maestro'), '--no-record',
+                    '--foxglove-port', '0')
+    client = FoxgloveClient(wait_for(lambda: foxglove_address(folder), 60.0,
+                                     'foxglove_server to serve'))
     try:
-        run_dirs = wait_for(lambda: [d for d in folder.glob('run-*') if foxglove_address(d)],
-                            60.0, 'foxglove_server to serve')
-        client = FoxgloveClient(foxglove_address(run_dirs[0]))
-        try:
-            client.wait_for(lambda: ROS_CHANNELS.keys() <= client.channels().keys(), 30.0,
-                            'the graph topics as channels')
-            client.wait_for(lambda: len(_services(client)) == len(SERVICES), 30.0,
-                            'the services, once their nodes are up')
-            yield process, client, run_dirs[0]
-        finally:
-            client.close()
+        client.wait_for(lambda: ROS_CHANNELS.keys() <= client.channels().keys(), 30.0,
+                        'the graph topics as channels')
+        client.wait_for(lambda: len(_services(client)) == len(SERVICES), 30.0,
+                        'the services, once their nodes are up')
+        yield graph, client
     finally:
-        process.stop(timeout=10.0)
+        client.close()
 
 
 def _values(client: FoxgloveClient, topic: str) -> list[dict]:
@@ -72,7 +67,7 @@ def _services(client: FoxgloveClient) -> dict[str, str]:
 
 
 def test_every_topic_is_a_ros2msg_cdr_channel_and_the_services_are_offered(live):
-    _, client, _ = live
+    _, client = live
     channels = client.channels()
     for topic, type_name in ROS_CHANNELS.items():
         assert (channels[topic]['schemaName'], channels[topic]['encoding'],
@@ -85,8 +80,8 @@ def test_every_topic_is_a_ros2msg_cdr_channel_and_the_services_are_offered(live)
     assert _services(client) == {f'/{name}': 'std_srvs/srv/Trigger' for name in SERVICES}
 
 
-def test_a_swim_seen_live_then_cmd_vel_and_estop_from_foxglove(live, ros_node):
-    _, client, _ = live
+def test_a_swim_seen_live_then_cmd_vel_and_estop_from_foxglove(live, probe):
+    _, client = live
     for topic in ('/flipper/estimate', '/joint_states', '/mock/joint_states',
                   '/mock/odometry', '/robot_description'):
         client.send('subscribe', topic=topic)
@@ -121,9 +116,9 @@ def test_a_swim_seen_live_then_cmd_vel_and_estop_from_foxglove(live, ros_node):
                     > 0.002, 30.0, 'the mock body to swim forward')
 
     heard: list[Twist] = []
-    ros_node.create_subscription(Twist, 'cmd_vel', heard.append, 10)
+    probe.create_subscription(Twist, 'cmd_vel', heard.append, 10)
     turn = {'linear': {'x': 0.05, 'y': 0.0, 'z': 0.0}, 'angular': {'x': 0.0, 'y': 0.0, 'z': 0.4}}
-    spin_until(ros_node, lambda: client.send('publish', topic='/cmd_vel',
+    spin_until(probe, lambda: client.send('publish', topic='/cmd_vel',
                                              schemaName='geometry_msgs/msg/Twist',
                                              definition=TWIST_DEFINITION, value=turn) or heard,
                20.0, 'the Foxglove Twist on cmd_vel')
@@ -138,8 +133,8 @@ def test_a_swim_seen_live_then_cmd_vel_and_estop_from_foxglove(live, ros_node):
     assert _call(client, '/reset_estop')['value']['success']
 
 
-def test_a_hostile_client_is_refused_and_counted_and_the_server_keeps_serving(live):
-    _, client, run_dir = live
+def test_a_hostile_client_is_refused_and_counted_and_the_server_keeps_serving(live, probe):
+    graph, client = live
     client.send('publish', topic='/flipper/command', schemaName='geometry_msgs/msg/Twist',
                 definition=TWIST_DEFINITION, value={'linear': {'x': 1.0}, 'angular': {}})
     client.wait_for(lambda: any('/flipper/command refused' in s['message']
@@ -152,9 +147,9 @@ def test_a_hostile_client_is_refused_and_counted_and_the_server_keeps_serving(li
                 definition='string data', value={'data': 'x'})
     client.wait_for(lambda: any('must be geometry_msgs/msg/Twist' in s['message']
                                 for s in client.of('status')), 15.0, 'the wrong type refused')
-    log = run_dir / 'logs' / 'foxglove_server.log'
-    wait_for(lambda: 'refused so far)' in log.read_text(), 10.0, 'the refusals in the log')
-    assert 'Traceback' not in log.read_text()
+    graph.wait_until(lambda: 'refused so far)' in graph.log_text(), 10.0,
+                     'the refusals in the log')
+    graph.assert_healthy()
     assert _call(client, '/flipper/stop')['value']['success']   # still serving
 
 
