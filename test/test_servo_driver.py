@@ -382,7 +382,7 @@ def test_a_frozen_driver_is_caught_by_the_maestros_own_serial_timeout(process_ri
 
 
 @pytest.mark.parametrize('rig', [((), ('autostart:=false',))], indirect=True)
-def test_activate_with_a_silent_device_goes_through_on_error_to_unconfigured(rig):
+def test_activate_with_a_silent_device_goes_through_on_error_to_unconfigured(rig, capfd):
     from lifecycle_msgs.msg import State, Transition
     from lifecycle_msgs.srv import ChangeState, GetState
 
@@ -396,7 +396,9 @@ def test_activate_with_a_silent_device_goes_through_on_error_to_unconfigured(rig
     assert not spin_until_future(rig.node, change.call_async(activate), 10.0).success
     state = spin_until_future(rig.node, get.call_async(GetState.Request()), 5.0)
     assert state.current_state.id == State.PRIMARY_STATE_UNCONFIGURED
-    assert 'did not answer' in _logged(rig.graph, 'error processing')
+    # Written to stderr within the transition (rcutils logs synchronously), so already there.
+    logged = capfd.readouterr().err
+    assert 'did not answer' in logged and 'error processing' in logged, logged
     rig.graph.assert_healthy()
 
 
