@@ -4,6 +4,7 @@ import importlib
 from pathlib import Path
 import shutil
 
+from bag_helpers import damage_middle_chunk, estimate_bag
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import pytest
@@ -216,9 +217,12 @@ def test_unknown_message_classes_are_none():
 
 
 def _flipper_bag(*args: str):
-    import subprocess
-    return subprocess.run([shutil.which('flipper_bag'), *args], capture_output=True, text=True,
-                          timeout=60)
+    """flipper_bag through its main(argv), in this process (its executable: test_bag_ros)."""
+    from ros_helpers import run_main
+
+    from flipper_control.tools.flipper_bag import main
+
+    return run_main(main, *args)
 
 
 @pytest.mark.system
@@ -261,6 +265,17 @@ def test_flipper_bag_errors_are_one_line(tmp_path, args):
     assert result.stderr.count('\n') == 1
 
 
+@pytest.mark.system
+def test_the_flipper_bag_executable_exits_2_with_one_line(tmp_path):
+    import subprocess
+
+    (tmp_path / 'bad.mcap').write_bytes(b'nope')
+    result = subprocess.run([shutil.which('flipper_bag'), 'info', str(tmp_path / 'bad.mcap')],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and result.stderr.startswith('flipper_bag: error: ')
+    assert result.stderr.count('\n') == 1 and 'Traceback' not in result.stderr
+
+
 def test_drop_count_from_one_publishers_sequence_gaps_and_only_then():
     from flipper_control.bag.recording import TopicCounter
     counter = TopicCounter()
@@ -275,20 +290,9 @@ def test_drop_count_from_one_publishers_sequence_gaps_and_only_then():
     assert not other.countable
 
 
-def _estimate_bag(folder: Path, count: int) -> Path:
-    """Write a bag like a run's: estimates at 500 Hz in small zstd chunks."""
-    from flipper_interfaces_msgs.msg import FlipperEstimate
-    writer = BagWriter(folder, 'zstd', chunk_size=4096)
-    writer.add_topic('/flipper/estimate', 'flipper_interfaces_msgs/msg/FlipperEstimate')
-    for i in range(count):
-        writer.write('/flipper/estimate', serialize_message(FlipperEstimate(
-            total_thrust=0.001 * i)), 1_000_000_000 + i * 2_000_000)
-    return next(writer.close().glob('*.mcap'))
-
-
 @pytest.mark.parametrize('fraction', [0.1, 0.5, 0.999])
 def test_a_cut_bag_is_read_to_its_last_complete_record_and_the_loss_said(tmp_path, fraction):
-    whole = _estimate_bag(tmp_path / 'bag', 2000)
+    whole = estimate_bag(tmp_path / 'bag', 2000)
     cut = tmp_path / 'cut.mcap'
     cut.write_bytes(whole.read_bytes()[:int(whole.stat().st_size * fraction)])
     reader = BagReader(cut)
@@ -302,18 +306,8 @@ def test_a_cut_bag_is_read_to_its_last_complete_record_and_the_loss_said(tmp_pat
     assert 'damaged: ' in info.stderr and 'Traceback' not in info.stderr
 
 
-def damage_middle_chunk(whole: Path):
-    """Flip a byte inside the middle chunk's data; return the bytes and that chunk."""
-    with whole.open('rb') as handle:
-        chunks = make_reader(handle).get_summary().chunk_indexes
-    middle = chunks[len(chunks) // 2]
-    data = bytearray(whole.read_bytes())
-    data[middle.chunk_start_offset + middle.chunk_length - 20] ^= 0xFF
-    return data, middle
-
-
 def test_a_damaged_chunk_is_skipped_its_span_said_and_the_rest_read(tmp_path):
-    data, middle = damage_middle_chunk(_estimate_bag(tmp_path / 'bag', 2000))
+    data, middle = damage_middle_chunk(estimate_bag(tmp_path / 'bag', 2000))
     damaged = tmp_path / 'damaged.mcap'
     damaged.write_bytes(bytes(data))
     reader = BagReader(damaged)

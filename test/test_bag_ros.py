@@ -7,6 +7,7 @@ import math
 import signal
 import time
 
+from bag_helpers import assert_rosbag2_reads
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import pytest
@@ -23,7 +24,6 @@ from ros_helpers import (
 )
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
-from test_bag_rosbag2 import assert_rosbag2_reads
 
 from flipper_control.bag.reader import BagReader, message_class
 from flipper_control.model.kinematics import servo_of_spread
@@ -186,8 +186,8 @@ def test_replay_of_a_missing_or_corrupt_bag_is_one_line(tmp_path):
 def test_replay_of_a_damaged_bag_plays_the_rest_says_what_was_lost_and_ends(tmp_path):
     import subprocess
 
-    from test_bag import _estimate_bag, damage_middle_chunk
-    data, _ = damage_middle_chunk(_estimate_bag(tmp_path / 'bag', 2000))
+    from bag_helpers import damage_middle_chunk, estimate_bag
+    data, _ = damage_middle_chunk(estimate_bag(tmp_path / 'bag', 2000))
     damaged = tmp_path / 'damaged.mcap'
     damaged.write_bytes(bytes(data[:int(len(data) * 0.9)]))   # and cut, as a killed writer
     result = subprocess.run([executable('replay'), '--ros-args', '-p', f'bag:={damaged}', '-p',
@@ -285,8 +285,8 @@ def test_replay_uses_the_recorded_qos_and_standard_remapping(ros_node, tmp_path)
 
 
 def test_a_bag_written_by_rosbags_is_shown_and_replayed_onto_the_mock(graph, probe, tmp_path):
+    from bag_helpers import typestore
     from rosbags.rosbag2 import StoragePlugin, Writer
-    from test_bag_rosbag2 import _typestore
 
     from flipper_control.tools.flipper_bag import main as flipper_bag
 
@@ -295,7 +295,7 @@ def test_a_bag_written_by_rosbags_is_shown_and_replayed_onto_the_mock(graph, pro
     with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         connection = writer.add_connection('/flipper/command',
                                            'flipper_interfaces_msgs/msg/FlipperCommand',
-                                           typestore=_typestore())
+                                           typestore=typestore())
         for index in range(200):   # 4 s at 50 Hz, one second per spread
             stamp = start_ns + index * 20_000_000
             command = FlipperCommand()

@@ -2,18 +2,18 @@
 
 from pathlib import Path
 
+from bag_helpers import typestore
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
-from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 from rosbags.typesys.stores.ros2_jazzy import (
     builtin_interfaces__msg__Duration as RosbagsDuration,
 )
 from std_msgs.msg import String
 import yaml
 
-from flipper_control.bag.definitions import full_definition, type_hash
+from flipper_control.bag.definitions import type_hash
 from flipper_control.bag.qos import INFINITE_NS, parse_offered_qos, playback_policies, qos_entry
 from flipper_control.bag.reader import BagReader
 from flipper_control.bag.writer import BagWriter
@@ -41,49 +41,10 @@ def _our_bag(folder: Path, split_size: int = 0) -> Path:
     return writer.close()
 
 
-def _typestore(definitions: dict[str, str] | None = None):
-    """Rosbags' Jazzy types plus ours, parsed by rosbags from the full definition texts."""
-    store = get_typestore(Stores.ROS2_JAZZY)
-    definitions = definitions or {'flipper_interfaces_msgs/msg/FlipperCommand': full_definition(
-        'flipper_interfaces_msgs/msg/FlipperCommand')}
-    for type_name, text in definitions.items():
-        sections = text.split('=' * 80 + '\n')
-        found = {type_name: sections[0]}
-        for section in sections[1:]:
-            header, _, body = section.partition('\n')
-            found[header.removeprefix('MSG: ')] = body
-        for name, body in found.items():
-            if '/msg/' not in name:
-                name = name.replace('/', '/msg/', 1)
-            if name not in store.fielddefs:
-                store.register(get_types_from_msg(body, name))
-    return store
-
-
-def assert_rosbag2_reads(folder: Path) -> int:
-    """Open a bag of ours with rosbags: metadata, every QoS list, every message; counts."""
-    ours = yaml.safe_load((folder / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
-    expected = {e['topic_metadata']['name']: e['message_count']
-                for e in ours['topics_with_message_count']}
-    with Reader(folder) as reader:
-        # action sub-messages carry an empty definition, as rosbag2 Jazzy writes them
-        store = _typestore({c.msgtype: c.msgdef.data for c in reader.connections
-                            if c.msgdef.data})
-        counts = dict.fromkeys(expected, 0)
-        for connection in reader.connections:
-            assert all(q.depth >= 0 for q in connection.ext.offered_qos_profiles)
-        for connection, _, raw in reader.messages():
-            if connection.msgdef.data:
-                store.deserialize_cdr(raw, connection.msgtype)
-            counts[connection.topic] += 1
-        assert counts == expected and reader.message_count == ours['message_count']
-    return sum(counts.values())
-
-
 @pytest.mark.parametrize('split_size', [0, 2000], ids=['one_file', 'split'])
 def test_rosbags_reads_our_bag_metadata_qos_hashes_and_every_message(tmp_path, split_size):
     folder = _our_bag(tmp_path / 'ours', split_size)
-    store = _typestore()
+    store = typestore()
     with Reader(folder) as reader:
         assert reader.message_count == 220
         by_topic = {c.topic: c for c in reader.connections}
@@ -147,7 +108,7 @@ def test_the_mcap_file_has_the_rosbag2_record_and_one_schema_per_type(tmp_path):
 
 def _their_bag(folder: Path, version: int, compression: bool) -> list[tuple[str, int, bytes]]:
     """Write a bag with rosbags (MCAP storage), with our types and a standard one."""
-    store = _typestore()
+    store = typestore()
     written = []
     writer = Writer(folder, version=version, storage_plugin=StoragePlugin.MCAP)
     if compression:

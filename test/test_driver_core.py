@@ -1,17 +1,15 @@
 """The driver core's safety rules and conversions, without processes or sleeping."""
 
 import math
-from pathlib import Path
 
+from driver_helpers import CALIBRATION, CONFIG, safe_targets
 from hypothesis import settings
 from hypothesis import strategies as st
 from hypothesis.stateful import initialize, invariant, precondition, rule, RuleBasedStateMachine
 import pytest
 
-from flipper_control.hardware.calibration import JOINTS, load_calibration
 from flipper_control.hardware.driver_core import (
     CommandOutcome,
-    DriverConfig,
     DriverCore,
     DriverState,
     Health,
@@ -22,10 +20,6 @@ from flipper_control.hardware.protocol import Command, FrameParser
 
 pytestmark = pytest.mark.unit
 
-CALIBRATION = load_calibration(Path(__file__).resolve().parents[1] / 'config' /
-                               'calibration.yaml')
-CONFIG = DriverConfig(command_timeout_s=0.25, estop_lock_timeout_s=0.5, park_s=0.5,
-                      command_max_age_s=1.0, device_silent_s=0.5)
 CYCLE_S = 0.01
 
 
@@ -42,10 +36,6 @@ def targets_of(data: bytes) -> tuple[int, ...] | None:
     frames = [f for f in FrameParser().feed(data) if f.command == Command.SET_MULTIPLE_TARGETS]
     return frames[-1].values if frames else None
 
-
-def safe_targets() -> tuple[int, ...]:
-    return tuple(CALIBRATION.joints[n].to_target(CALIBRATION.joints[n].neutral_rad)
-                 for n in JOINTS)
 
 
 def test_a_command_becomes_one_frame_with_the_servo_angle_of_the_spread():

@@ -3,8 +3,8 @@
 import threading
 import time
 
+from driver_helpers import CALIBRATION, CONFIG, safe_targets
 import pytest
-from test_driver_core import CALIBRATION, CONFIG, safe_targets
 
 from flipper_control.hardware.driver_core import DriverCore, Health, PULSES_OFF
 from flipper_control.hardware.driver_io import DriverIO

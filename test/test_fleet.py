@@ -11,7 +11,7 @@ import subprocess
 
 from diagnostic_msgs.msg import DiagnosticArray
 import pytest
-from ros_helpers import NodeProcess, spin_until, spin_until_future
+from ros_helpers import NodeProcess, run_main, spin_until, spin_until_future
 from std_srvs.srv import Trigger
 from swimmer import Swimmer
 
@@ -53,8 +53,10 @@ def test_each_robot_gets_its_own_mock_port():
 
 @pytest.mark.parametrize('command', [['bringup'], ['flipperctl', 'status']])
 def test_a_bad_namespace_is_a_usage_error_of_bringup_and_flipperctl(command):
-    result = subprocess.run([shutil.which(command[0]), '--namespace', 'robot-1', *command[1:]],
-                            capture_output=True, text=True, timeout=60)
+    import importlib
+
+    main = importlib.import_module(f'flipper_control.tools.{command[0]}').main   # argv checks
+    result = run_main(main, '--namespace', 'robot-1', *command[1:])
     assert result.returncode == 2, result.stderr
     assert "namespace 'robot-1' is not a ROS namespace" in result.stderr
     assert 'Traceback' not in result.stderr
@@ -146,7 +148,9 @@ def test_flipperctl_status_waits_for_every_source(robots):
     result = subprocess.run([shutil.which('flipperctl'), '--namespace', 'robot2', 'status'],
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stderr
-    assert result.stdout.startswith('gait: IDLE') and 'driver: active;' in result.stdout
+    # The driver's line, whatever its health: a late reply under load is a WARN, not a miss.
+    assert result.stdout.startswith('gait: IDLE') and '\ndriver: ' in result.stdout
+    assert 'active=True' in result.stdout and 'connected=True' in result.stdout
     assert 'estimate: thrust' in result.stdout
 
 

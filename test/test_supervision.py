@@ -12,10 +12,11 @@ import subprocess
 import time
 
 import pytest
-from ros_helpers import executable, NodeProcess, spin_until
+from ros_helpers import executable, NodeProcess, run_main, spin_until
 from stop_rounds import stop_round, TrafficWatch
 from swimmer import Swimmer
 
+from flipper_control.tools.bringup import main as bringup_main
 from flipper_interfaces_msgs.msg import GaitParams
 
 pytestmark = [pytest.mark.system, pytest.mark.timeout(120)]
@@ -69,7 +70,7 @@ def test_a_regular_file_as_hardware_is_refused_at_once(tmp_path):
     fake = tmp_path / 'ttyACM0'
     fake.write_text('')
     result = subprocess.run([shutil.which('bringup'), '--hardware', str(fake)],
-                            capture_output=True, text=True, timeout=30)
+                            capture_output=True, text=True, timeout=30)   # the executable
     assert result.returncode == 2
     assert result.stderr.strip() == (f'bringup: error: serial port {fake} is not a character '
                                      'device (a Maestro is /dev/ttyACM0 or /dev/serial/by-id/...)')
@@ -77,8 +78,7 @@ def test_a_regular_file_as_hardware_is_refused_at_once(tmp_path):
 
 @pytest.mark.parametrize('value', ['nan', '0', '-1'])
 def test_a_stall_timeout_that_could_never_fire_is_refused(value):
-    result = subprocess.run([shutil.which('bringup'), '--stall-timeout', value],
-                            capture_output=True, text=True, timeout=30)
+    result = run_main(bringup_main, '--stall-timeout', value)
     assert result.returncode == 2 and '--stall-timeout must be a number of seconds > 0' in \
         result.stderr
 
@@ -86,8 +86,7 @@ def test_a_stall_timeout_that_could_never_fire_is_refused(value):
 def test_a_params_file_with_a_syntax_error_is_one_line(tmp_path):
     params = tmp_path / 'params.yaml'
     params.write_text('servo_driver:\n  ros__parameters:\n    baud: [9600\n')
-    result = subprocess.run([shutil.which('bringup'), '--params-file', str(params)],
-                            capture_output=True, text=True, timeout=30)
+    result = run_main(bringup_main, '--params-file', str(params))
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
     assert f'params file {params}: not valid YAML (line 4)' in result.stderr
 

@@ -10,6 +10,7 @@ from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import Twist, Vector3Stamped
 import pytest
 from ros_helpers import (
+    run_main,
     spin_until,
     spin_until_future,
     wait_for_service,
@@ -265,7 +266,9 @@ def test_flipperctl_set_gait_in_degrees_and_rejections(swimmer):
 
 @pytest.mark.parametrize('strokes', ['4294967296', '-1', 'many'])
 def test_flipperctl_rejects_a_stroke_count_the_goal_cannot_hold(strokes):
-    result = _ctl('swim', strokes)
+    from flipper_control.tools.flipperctl import main
+
+    result = run_main(main, 'swim', strokes)   # argparse's, before any DDS
     assert result.returncode == 2 and 'argument strokes' in result.stderr, result.stderr
 
 

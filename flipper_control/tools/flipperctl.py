@@ -144,6 +144,19 @@ def _positive_rate(text: str) -> float:
     return rate
 
 
+def _prove_reply_path(ctl: Ctl, action: str) -> None:
+    """Have the action server answer us once before the goal, which must not be resent.
+
+    A new client's first request is lost when the server's reply writer has not yet matched
+    the client's reader (a goal answered into the void: "no answer within 10 s"). A result
+    request for an unknown goal is idempotent and retried (Ctl.call); its reader is announced
+    after the action client's, and discovery is reliable and in order, so once it is
+    answered the goal's reply path is matched too.
+    """
+    ctl.call(Swim.Impl.GetResultService, f'{action}/_action/get_result',
+             Swim.Impl.GetResultService.Request())
+
+
 def _swim(ctl: Ctl, args) -> int:
     client = ActionClient(ctl.node, Swim, 'flipper/swim')
     if not ctl.spin_until(client.server_is_ready, ctl.timeout):
@@ -151,6 +164,7 @@ def _swim(ctl: Ctl, args) -> int:
                        'running?)')
     goal = Swim.Goal(params=gait_from_args(args), strokes=args.strokes)
     goal.params.mode = GaitParams.MODE_SWIM
+    _prove_reply_path(ctl, 'flipper/swim')
 
     def feedback(message) -> None:
         f = message.feedback
