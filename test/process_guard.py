@@ -17,7 +17,7 @@ SESSION_ENV = 'FLIPPER_TEST_SESSION'
 # A job started for the session in the background (the workspace build) carries this; the
 # test that owns it waits for it and kills it on failure.
 BACKGROUND_ENV = 'FLIPPER_TEST_BACKGROUND'
-os.environ.setdefault(SESSION_ENV, str(os.getpid()))
+os.environ[SESSION_ENV] = str(os.getpid())   # per process: each xdist worker has its own
 
 
 def _ours(pid: int, background: bool = False) -> str | None:

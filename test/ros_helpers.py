@@ -251,15 +251,23 @@ def run_main(main: Callable[[list[str]], int], *args: str) -> subprocess.Complet
 
     stdout and stderr are captured, argparse's SystemExit is its exit code: the checks of
     a subprocess run, without a Python start-up each (the exit codes of the executables
-    themselves keep a few subprocess tests).
+    themselves keep a few subprocess tests). The signal handlers and the environment a
+    tool sets for its process are put back.
     """
     import io
 
     out, err = io.StringIO(), io.StringIO()
+    handlers = {number: signal.getsignal(number) for number in (signal.SIGINT, signal.SIGTERM)}
+    environ = dict(os.environ)   # a tool may set its DDS transport for its process
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
             code = main(list(args))
         except SystemExit as exit_:
             code = exit_.code if isinstance(exit_.code, int) else (0 if exit_.code is None else 1)
+        finally:
+            for number, handler in handlers.items():
+                signal.signal(number, handler)
+            os.environ.clear()
+            os.environ.update(environ)
     return subprocess.CompletedProcess(['main', *args], code or 0, out.getvalue(),
                                        err.getvalue())

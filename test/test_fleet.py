@@ -67,7 +67,7 @@ def fleet(tmp_path_factory):
     folder = tmp_path_factory.mktemp('fleet')
     processes = [NodeProcess([shutil.which('bringup'), '--namespace', robot, '--runs-dir',
                               str(folder), '--link', str(folder / f'maestro_{robot}'),
-                              '--no-record', '--foxglove-port', '0']) for robot in ROBOTS]
+                              '--no-record', '--no-foxglove']) for robot in ROBOTS]
     yield folder
     for process in processes:
         process.stop(timeout=10.0)

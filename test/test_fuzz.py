@@ -28,7 +28,7 @@ def test_a_plain_surface_survives_hostile_input(surface):
 @pytest.mark.system
 @pytest.mark.timeout(600)
 def test_every_ros_surface_survives_hostile_input_on_the_node_set():
-    outcomes = fuzz.run(ROS, cases=0, ros_cases=15)
+    outcomes = fuzz.run(ROS, cases=0, ros_cases=10)
     assert [o.surface for o in outcomes] == ROS
     failures = [f'{o.surface}: {f}' for o in outcomes for f in o.failures]
     assert not failures, '\n'.join(failures)

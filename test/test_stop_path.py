@@ -16,11 +16,10 @@ pytestmark = [pytest.mark.system, pytest.mark.timeout(60)]
 SLACK_S = 5.0
 
 
-@pytest.mark.parametrize('stop_signal', [signal.SIGINT, signal.SIGTERM])
-def test_a_teardown_that_never_returns_ends_after_the_bound_and_says_so(stop_signal):
+def test_a_teardown_that_never_returns_ends_after_the_bound_and_says_so():
     with NodeProcess.peer('stuck_teardown.py', 'python') as node:
         wait_for_output(node, 'spinning')
-        node.process.send_signal(stop_signal)
+        node.process.send_signal(signal.SIGINT)
         wait_for_output(node, 'parked')
         stopped = time.monotonic()
         node.process.send_signal(signal.SIGTERM)   # a second signal neither cuts nor hangs

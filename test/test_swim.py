@@ -238,9 +238,10 @@ def test_bad_parameter_change_is_rejected(swimmer):
 
 
 def _ctl(*args: str):
-    import subprocess
-    return subprocess.run([shutil.which('flipperctl'), '--timeout', '10', *args],
-                          capture_output=True, text=True, timeout=60)
+    """Flipperctl through main(argv), in this process; its executable: the tests below."""
+    from flipper_control.tools.flipperctl import main
+
+    return run_main(main, '--timeout', '10', *args)
 
 
 def test_flipperctl_swims_with_progress_and_reports_status(swimmer):
@@ -273,7 +274,10 @@ def test_flipperctl_rejects_a_stroke_count_the_goal_cannot_hold(strokes):
 
 
 def test_flipperctl_estop_and_reset(swimmer):
-    estop = _ctl('estop')
+    import subprocess
+
+    estop = subprocess.run([shutil.which('flipperctl'), '--timeout', '10', 'estop'],
+                           capture_output=True, text=True, timeout=60)   # the executable
     assert estop.returncode == 0 and 'latched' in estop.stdout
     spin_until(swimmer.node, lambda: swimmer.diagnostics.get('estop') == 'True', 5.0, 'estop')
     assert _ctl('reset-estop').returncode == 0
