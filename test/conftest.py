@@ -56,9 +56,13 @@ def pytest_ignore_collect(collection_path: Path, config: pytest.Config) -> bool 
 
     The unit tests (`-m unit`) then run on a fresh clone with only the venv; every other
     module needs scripts/setup.sh's build, and is named in the report header as left out.
+    With `-m unit`, a module that never names the unit marker is not imported at all.
     """
-    if INTERFACES_BUILT or collection_path.suffix != '.py' or not collection_path.name.startswith(
-            'test_'):
+    if collection_path.suffix != '.py' or not collection_path.name.startswith('test_'):
+        return None
+    if config.option.markexpr == 'unit' and 'mark.unit' not in collection_path.read_text():
+        return True   # no unit test in it: `-m unit` need not import it (rclpy, DDS, ...)
+    if INTERFACES_BUILT:
         return None
     import importlib
     try:

@@ -119,7 +119,7 @@ def test_kill_9_loses_at_most_the_last_flush(ros_node, tmp_path):
     wait_for_output(recorder, 'recording /chatter',
                     action=lambda: publisher.publish(String(data='warm-up')))
     start = time.monotonic()
-    while time.monotonic() - start < 3.0:      # 100 Hz for 3 s
+    while time.monotonic() - start < 2.0:      # 100 Hz for 2 s: two flushes
         publisher.publish(String(data=f'message {sent}'))
         sent += 1
         time.sleep(0.01)   # paces the publisher at 100 Hz

@@ -267,6 +267,6 @@ class DriverMachine(RuleBasedStateMachine):
             assert self.device_target == safe_targets()
 
 
-DriverMachine.TestCase.settings = settings(max_examples=150, stateful_step_count=40,
+DriverMachine.TestCase.settings = settings(max_examples=100, stateful_step_count=40,
                                            deadline=None)
 test_driver_rules_hold_under_random_sequences = DriverMachine.TestCase

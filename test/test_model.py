@@ -21,6 +21,8 @@ pytestmark = pytest.mark.unit
 
 ROOT = Path(__file__).resolve().parents[1]
 GEOMETRY = load_geometry()
+DEFAULT_TABLE = ModelTable(GEOMETRY)   # the estimator's table, built once
+
 _TABLE = ModelTable(GEOMETRY)
 servo_angles = st.floats(0.0, math.pi / 2)
 omegas = st.floats(0.5, 60.0)
@@ -99,7 +101,7 @@ def test_vectorised_results_equal_scalar_ones(thetas, omega, va):
 
 @given(servo_angles, st.floats(-30.0, 30.0), st.floats(0.0, 2.0))
 def test_table_matches_the_exact_model(theta, omega, va):
-    table = ModelTable(GEOMETRY)
+    table = DEFAULT_TABLE
     exact = evaluate(GEOMETRY, theta, omega, va)
     area, thrust, drag = table.scalar_forces(theta, omega, va)
     assert area == pytest.approx(float(exact.area), abs=2e-7)

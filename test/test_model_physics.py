@@ -5,6 +5,7 @@ flippers that close, and the claims tables of docs/model.md recomputed.
 """
 
 from dataclasses import replace
+import functools
 import math
 from pathlib import Path
 
@@ -179,15 +180,21 @@ def test_ties_are_shown_not_hidden():
     assert ranked([3.0, 2.0, 2.0, 1.0], ('a', 'b', 'c', 'd')) == 'a 3 > b 2 = c 2 > d 1'
 
 
+@functools.cache
+def _paper_claims() -> tuple:
+    """Return the claims table of the default geometry (a second of swims: computed once)."""
+    return tuple(paper_claims(RELATIVE))
+
+
 def test_docs_model_tables_match_the_code():
     doc = (ROOT / 'docs' / 'model.md').read_text()
-    assert claims_markdown(paper_claims(RELATIVE)) in doc
+    assert claims_markdown(list(_paper_claims())) in doc
     assert claims_markdown(flow_form_claims(LITERAL)) in doc
     assert sensitivity_markdown(RELATIVE) in doc
 
 
 def test_every_claim_has_a_verdict():
-    for claim in paper_claims(RELATIVE):
+    for claim in _paper_claims():
         assert claim.verdict.split(':')[0] in ('yes', 'no', 'partly', 'used', 'yes for the '
                                                'pair reading'), claim
 

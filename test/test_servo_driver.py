@@ -102,7 +102,9 @@ def rig(graph, probe, tmp_path, request):
     rig.driver_node = graph.start('servo_driver', '--params-file', str(PARAMS),
                                   '-p', f'port:={link}', '-p', 'autostart:=true',
                                   *_params(driver_params, tmp_path))
-    _wait_active(rig, driver_params)
+    if 'autostart:=false' not in driver_params:   # in-process: the driver's own state
+        graph.wait_until(lambda: rig.driver_node.core.active, 25.0, 'the driver active')
+    spin_until(probe, lambda: 'active' in rig.diagnostics, 10.0, 'driver diagnostics')
     yield rig
     graph.reset()
     assert not Path(link).exists(), 'mock_hardware left its symlink behind'

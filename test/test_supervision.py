@@ -27,7 +27,7 @@ HELD = GaitParams(mode=GaitParams.MODE_HOLD, left_spread=2.0, right_spread=2.0,
 
 def _bringup(tmp_path: Path, *args: str) -> NodeProcess:
     return NodeProcess([shutil.which('bringup'), '--runs-dir', str(tmp_path), '--no-record',
-                        '--foxglove-port', '0', *args])
+                        *args])
 
 
 def _children(pid: int) -> dict[int, str]:
@@ -92,7 +92,7 @@ def test_a_params_file_with_a_syntax_error_is_one_line(tmp_path):
 
 
 def test_a_device_the_driver_cannot_configure_is_said_on_bringups_output(ros_node, tmp_path):
-    process = _bringup(tmp_path, '--hardware', '/dev/null')
+    process = _bringup(tmp_path, '--no-foxglove', '--hardware', '/dev/null')
     try:
         spin_until(ros_node, lambda: 'bringup: servo_driver: cannot configure: cannot open '
                    'serial port /dev/null' in process.output(), 20.0, 'the reason on stderr')
@@ -105,7 +105,8 @@ def test_a_parameter_of_the_wrong_type_names_node_and_parameter(ros_node, tmp_pa
     params = tmp_path / 'params.yaml'
     params.write_text(source.read_text().replace('command_timeout_s: 0.25',
                                                  'command_timeout_s: 1'))
-    process = _bringup(tmp_path, '--params-file', str(params), '--link', str(tmp_path / 'm'))
+    process = _bringup(tmp_path, '--no-foxglove', '--params-file', str(params), '--link',
+                       str(tmp_path / 'm'))
     try:
         assert _wait_exit(process, ros_node, 30.0) == 1
     finally:
@@ -117,7 +118,7 @@ def test_a_parameter_of_the_wrong_type_names_node_and_parameter(ros_node, tmp_pa
 
 
 def test_a_stalled_node_is_reported_within_a_second_and_the_set_stopped(ros_node, tmp_path):
-    process = _bringup(tmp_path, '--link', str(tmp_path / 'maestro'))
+    process = _bringup(tmp_path, '--no-foxglove', '--link', str(tmp_path / 'maestro'))
     try:
         Swimmer(ros_node).ready()
         # bringup may match gait_phase's topics later than this test's node did.
@@ -141,7 +142,7 @@ def test_sigkill_of_bringup_stops_every_node_and_the_driver_parks(ros_node, tmp_
     link = tmp_path / 'maestro'
     mock = NodeProcess([executable('mock_hardware'), '--ros-args', '-p', f'link_path:={link}'])
     spin_until(ros_node, link.exists, 20.0, 'the mock pty')
-    process = _bringup(tmp_path, '--hardware', str(link))
+    process = _bringup(tmp_path, '--foxglove-port', '0', '--hardware', str(link))
     try:
         swimmer = Swimmer(ros_node).ready()
         assert swimmer.call(HELD).success
