@@ -83,21 +83,32 @@ def pytest_report_header(config: pytest.Config) -> str:
     return header
 
 
-@pytest.fixture
-def ros_node(request: pytest.FixtureRequest):
+def _node_on_own_context(name: str):
     """Yield a node on a fresh rclpy context of its own; everything is shut down afterwards."""
     import rclpy
     from rclpy.context import Context
 
     context = Context()
     rclpy.init(context=context)
-    node = rclpy.create_node(f'test_{request.node.name[:40]}'.replace('[', '_').replace(']', '_')
-                             .replace('-', '_').replace('.', '_'), context=context)
+    node = rclpy.create_node(name[:45].replace('[', '_').replace(']', '_').replace('-', '_')
+                             .replace('.', '_'), context=context)
     try:
         yield node
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+@pytest.fixture
+def ros_node(request: pytest.FixtureRequest):
+    """Yield a test's own node (own context: one DDS participant) to talk to processes."""
+    yield from _node_on_own_context(f'test_{request.node.name}')
+
+
+@pytest.fixture(scope='module')
+def module_ros_node(request: pytest.FixtureRequest):
+    """Yield one node for a whole module: discovery of the processes it watches is paid once."""
+    yield from _node_on_own_context(f'test_{request.module.__name__}')
 
 
 @pytest.fixture(scope='module')

@@ -74,8 +74,14 @@ def fleet(tmp_path_factory):
 
 
 @pytest.fixture
-def robots(fleet, ros_node) -> dict[str, Swimmer]:
-    return {robot: Swimmer(ros_node, f'/{robot}').ready() for robot in ROBOTS}
+def robots(fleet, fleet_swimmers) -> dict[str, Swimmer]:
+    return {robot: swimmer.ready() for robot, swimmer in fleet_swimmers.items()}
+
+
+@pytest.fixture(scope='module')
+def fleet_swimmers(fleet, module_ros_node) -> dict[str, Swimmer]:
+    """One observer per robot for the module (each test starts from ready(): idle, parked)."""
+    return {robot: Swimmer(module_ros_node, f'/{robot}') for robot in ROBOTS}
 
 
 def _max_swing(swimmer: Swimmer, since: int) -> float:

@@ -78,6 +78,7 @@ class Rig:
 
 
 PARAMS = Path(__file__).resolve().parents[1] / 'config' / 'flipper_params.yaml'
+PARK_S = 0.2   # every in-process test ends with the driver's park: shorter than the 0.5 default
 
 
 def _params(params: tuple[str, ...], tmp_path: Path) -> list[str]:
@@ -101,9 +102,10 @@ def rig(graph, probe, tmp_path, request):
                                 *_params(mock_params, tmp_path))
     rig.driver_node = graph.start('servo_driver', '--params-file', str(PARAMS),
                                   '-p', f'port:={link}', '-p', 'autostart:=true',
-                                  *_params(driver_params, tmp_path))
+                                  '-p', f'park_s:={PARK_S}', *_params(driver_params, tmp_path))
     if 'autostart:=false' not in driver_params:   # in-process: the driver's own state
-        graph.wait_until(lambda: rig.driver_node.core.active, 25.0, 'the driver active')
+        graph.wait_until(lambda: getattr(rig.driver_node.core, 'active', False), 25.0,
+                         'the driver active')   # core: None until configured
     spin_until(probe, lambda: 'active' in rig.diagnostics, 10.0, 'driver diagnostics')
     yield rig
     graph.reset()

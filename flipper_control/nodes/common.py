@@ -288,8 +288,8 @@ def _spin(node: Node, stop: threading.Event, wakeup: int) -> None:
         executor.shutdown(timeout_sec=1.0)
 
 
-TEARDOWN_BOUND_S = 3.0   # after the park and pulses off: destroying the node and context
-HARD_EXIT_MARGIN_S = 2.0   # then the C-level backstop (faulthandler) if Python is stuck
+TEARDOWN_BOUND_S = 2.0   # after the park and pulses off: destroying the node and context
+HARD_EXIT_MARGIN_S = 1.0   # then the C-level backstop (faulthandler) if Python is stuck
 
 
 def finish_node(node: Node) -> None:
