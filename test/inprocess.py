@@ -1,7 +1,7 @@
-"""The in-process test rig: our nodes in the test process, on one executor thread.
+"""The in-process test rig: our nodes in the test process, each spun on a thread.
 
-As rosbag2_py's test_transport does it: a Context of its own (one DDS participant), an
-executor spinning on a thread, nodes built from their classes with the same `--ros-args`
+As rosbag2_py's test_transport does it: a Context of its own (one DDS participant),
+executors spinning on threads, nodes built from their classes with the same `--ros-args`
 a process would get, and waits that wake on each executor turn, bounded by a timeout.
 A probe node stands for the user (subscriptions, clients, publishers); ros_helpers'
 spin_until and spin_until_future wait on the rig when the probe is on it.
@@ -20,48 +20,67 @@ from rclpy.node import Node
 from flipper_control.nodes import node_class
 from flipper_control.nodes.common import finish_node
 
-TURN_S = 0.02   # the executor's longest wait, so waiters re-check conditions on time too
+TURN_S = 0.05   # an executor's longest wait, so waiters re-check conditions on time too
 
 
-class _NotifyingExecutor(SingleThreadedExecutor):
-    """A SingleThreadedExecutor that wakes the rig's waiters after every turn."""
+class _NodeThread:
+    """One node on a SingleThreadedExecutor of its own, spun on a thread.
 
-    def __init__(self, context: Context, changed: threading.Condition) -> None:
-        super().__init__(context=context)
-        self.changed = changed
+    One executor per node, not one for all: rclpy rebuilds the wait set from every entity
+    of its nodes (parameter services, QoS event handlers, ...) at each wake-up, so one
+    executor for the whole set paid every node's entities on every message (a core, idle).
+    After each turn it wakes the graph's waiters.
+    """
 
-    def spin_once(self, timeout_sec: float | None = None) -> None:
-        super().spin_once(timeout_sec)
-        with self.changed:
-            self.changed.notify_all()
+    def __init__(self, node: Node, graph: 'InProcessGraph') -> None:
+        self.node, self.graph = node, graph
+        self.executor = SingleThreadedExecutor(context=graph.context)
+        self.executor.add_node(node)
+        self._running = True
+        self._thread = threading.Thread(target=self._spin, name=f'rig-{node.get_name()}',
+                                        daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while self._running and self.graph.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=TURN_S)
+            except Exception as error:   # a node process would have died of it
+                self.graph.errors.append(error)
+            with self.graph.changed:
+                self.graph.changed.notify_all()
+
+    def stop(self) -> None:
+        """Return once the thread has ended: no callback of the node runs any more."""
+        self._running = False
+        self.executor.wake()
+        self._thread.join(timeout=5.0)
+        self.executor.remove_node(self.node)
+        self.executor.shutdown(timeout_sec=1.0)
 
 
 class InProcessGraph:
-    """Nodes of ours and a probe node on one executor thread in this process."""
+    """Nodes of ours and a probe node in this process, each spun on a thread of its own."""
 
     def __init__(self) -> None:
         self.context = Context()
         rclpy.init(context=self.context)   # domain and discovery range from conftest
         self.changed = threading.Condition()
-        self.executor = _NotifyingExecutor(self.context, self.changed)
         self.nodes: list[Node] = []
+        self._threads: dict[int, _NodeThread] = {}
         self.errors: list[BaseException] = []   # what a callback raised: a crash, as a process
         self.log: list[Log] = []                 # /rosout of this graph's nodes
         self._log_node = Node('rig_log', context=self.context, start_parameter_services=False,
                               enable_rosout=False)
         self._log_node.create_subscription(Log, '/rosout', self.log.append, 1000)
-        self.executor.add_node(self._log_node)
+        self._spin(self._log_node)
         self.probe = self.new_probe('probe')
-        self._running = True
-        self._thread = threading.Thread(target=self._spin, name='rig-executor', daemon=True)
-        self._thread.start()
 
-    def _spin(self) -> None:
-        while self._running and self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=TURN_S)
-            except Exception as error:   # a node process would have died of it
-                self.errors.append(error)
+    def _spin(self, node: Node) -> None:
+        self._threads[id(node)] = _NodeThread(node, self)
+
+    def _unspin(self, node: Node) -> None:
+        self._threads.pop(id(node)).stop()
 
     def log_text(self) -> str:
         """Return the /rosout lines of this graph's nodes so far, one per line."""
@@ -74,7 +93,7 @@ class InProcessGraph:
     def new_probe(self, name: str) -> Node:
         """Add a plain node for the test's own subscriptions, clients and publishers."""
         probe = Node(name, context=self.context, start_parameter_services=False)
-        self.executor.add_node(probe)
+        self._spin(probe)
         return probe
 
     def start(self, name: str, *ros_args: str, namespace: str = '') -> Node:
@@ -82,7 +101,7 @@ class InProcessGraph:
         node = node_class(name)(namespace=namespace or None, context=self.context,
                                 cli_args=['--ros-args', *ros_args], use_global_arguments=False)
         self.nodes.append(node)
-        self.executor.add_node(node)
+        self._spin(node)
         return node
 
     def start_command(self, argv: Sequence[str]) -> Node:
@@ -99,17 +118,10 @@ class InProcessGraph:
                                                                      run_dir)]
 
     def stop(self, node: Node) -> None:
-        """Take a node off the executor (after its running callback ends), then finish it."""
-        self.executor.remove_node(node)
-        self.after_turn()
+        """Stop a node's thread (its running callback ends first), then finish it."""
+        self._unspin(node)
         finish_node(node)
         self.nodes.remove(node)
-
-    def after_turn(self, timeout: float = 5.0) -> None:
-        """Return once the executor thread has run a task: no earlier callback still runs."""
-        ran = threading.Event()
-        self.executor.create_task(ran.set)
-        self.wait_until(ran.is_set, timeout, 'an executor turn')
 
     def wait_until(self, condition: Callable[[], object], timeout: float, what: str):
         """Wait (woken by each executor turn) until condition() is truthy; return it."""
@@ -133,19 +145,16 @@ class InProcessGraph:
             self.stop(node)
         self.log.clear()
         self.errors.clear()
-        self.executor.remove_node(self.probe)
-        self.after_turn()
+        self._unspin(self.probe)
         self.probe.destroy_node()
         self.probe = self.new_probe('probe')
 
     def close(self) -> None:
         for node in reversed(self.nodes):
             self.stop(node)
-        self._running = False
-        self._thread.join(timeout=5.0)
-        self.executor.shutdown(timeout_sec=1.0)
-        self.probe.destroy_node()
-        self._log_node.destroy_node()
+        for node in (self.probe, self._log_node):
+            self._unspin(node)
+            node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 
 

@@ -87,10 +87,11 @@ def test_record_the_mock_swim_and_replay_it_onto_a_fresh_driver(graph, probe, tm
     assert [d.left.spread_angle for d in decoded] == [c.left.spread_angle for c in commands]
 
     link = tmp_path / 'm2'
-    seen: list[tuple[float, float]] = []
+    seen: list[tuple[float, float]] = []   # (the mock's stamp: when it sampled the shaft, s)
     driver = DriverDiagnostics(probe)
     probe.create_subscription(JointState, 'mock/joint_states', lambda m: seen.append(
-        (time.monotonic(), dict(zip(m.name, m.position)).get('left_spread_servo', math.nan))), 100)
+        (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
+         dict(zip(m.name, m.position)).get('left_spread_servo', math.nan))), 100)
     graph.start('mock_hardware', '-p', f'link_path:={link}')
     graph.start('servo_driver', '-p', f'port:={link}', '-p', 'autostart:=true', '-p',
                 'command_timeout_s:=1.0', '-p', 'use_sim_time:=true')   # the bag's /clock
@@ -106,6 +107,7 @@ def test_record_the_mock_swim_and_replay_it_onto_a_fresh_driver(graph, probe, tm
     assert len(replayed_edges) == 3, 'the replayed gait did not move the mock three times'
     recorded_gaps = [b - a for a, b in zip(recorded_edges, recorded_edges[1:])]
     replayed_gaps = [b - a for a, b in zip(replayed_edges, replayed_edges[1:])]
+    # Each edge is sampled at the mock's 50 Hz (20 ms) on both sides: a gap within 50 ms.
     for recorded_gap, replayed_gap in zip(recorded_gaps, replayed_gaps):
         assert replayed_gap == pytest.approx(recorded_gap, abs=0.05)
 

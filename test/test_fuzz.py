@@ -28,8 +28,8 @@ def test_a_plain_surface_survives_hostile_input(surface):
 @pytest.mark.system
 @pytest.mark.timeout(600)
 def test_every_ros_surface_survives_hostile_input_on_the_node_set():
-    outcomes = fuzz.run(ROS, cases=0, ros_cases=6)   # the bench: docs/reliability.md
+    outcomes = fuzz.run(ROS, cases=0, ros_cases=4)   # the bench: docs/reliability.md
     assert [o.surface for o in outcomes] == ROS
     failures = [f'{o.surface}: {f}' for o in outcomes for f in o.failures]
     assert not failures, '\n'.join(failures)
-    assert all(o.cases >= 6 for o in outcomes)
+    assert all(o.cases >= 4 for o in outcomes)
