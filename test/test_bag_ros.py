@@ -256,7 +256,7 @@ def test_replay_rate_remap_and_clock(graph, probe, tmp_path):
     assert clocks and 100.4 < min(clocks) and max(clocks) <= 102.0
 
 
-def test_replay_uses_the_recorded_qos_and_standard_remapping(ros_node, tmp_path):
+def test_replay_uses_the_recorded_qos_and_standard_remapping(graph, probe, tmp_path):
     from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
     from rclpy.serialization import serialize_message
 
@@ -272,18 +272,17 @@ def test_replay_uses_the_recorded_qos_and_standard_remapping(ros_node, tmp_path)
         for topic in ('/latched', '/lossy'):
             writer.write(topic, serialize_message(String(data=str(i))), 10**9 + i * 10**8)
     writer.close()
-    with NodeProcess([executable('replay'), '--ros-args', '-p', f'bag:={tmp_path / "bag"}',
-                      '-p', 'delay_s:=30.0', '-r', '/latched:=/robot1/latched']) as replay:
-        spin_until(ros_node, lambda: ros_node.get_publishers_info_by_topic('/robot1/latched')
-                   and ros_node.get_publishers_info_by_topic('/lossy'), 20.0,
-                   'the replay publishers')
-        latched = ros_node.get_publishers_info_by_topic('/robot1/latched')[0].qos_profile
-        lossy = ros_node.get_publishers_info_by_topic('/lossy')[0].qos_profile
-        assert latched.durability == DurabilityPolicy.TRANSIENT_LOCAL
-        assert latched.reliability == ReliabilityPolicy.RELIABLE
-        assert lossy.reliability == ReliabilityPolicy.BEST_EFFORT
-        assert not ros_node.get_publishers_info_by_topic('/latched'), '-r was not applied'
-        assert replay.process.poll() is None
+    graph.start('replay', '-p', f'bag:={tmp_path / "bag"}', '-p', 'delay_s:=30.0',
+                '-r', '/latched:=/robot1/latched')
+    spin_until(probe, lambda: probe.get_publishers_info_by_topic('/robot1/latched')
+               and probe.get_publishers_info_by_topic('/lossy'), 20.0, 'the replay publishers')
+    latched = probe.get_publishers_info_by_topic('/robot1/latched')[0].qos_profile
+    lossy = probe.get_publishers_info_by_topic('/lossy')[0].qos_profile
+    assert latched.durability == DurabilityPolicy.TRANSIENT_LOCAL
+    assert latched.reliability == ReliabilityPolicy.RELIABLE
+    assert lossy.reliability == ReliabilityPolicy.BEST_EFFORT
+    assert not probe.get_publishers_info_by_topic('/latched'), '-r was not applied'
+    graph.assert_healthy()
 
 
 def test_a_bag_written_by_rosbags_is_shown_and_replayed_onto_the_mock(graph, probe, tmp_path):

@@ -29,7 +29,7 @@ from flipper_interfaces_msgs.msg import GaitParams, GaitState
 
 pytestmark = [pytest.mark.system, pytest.mark.timeout(150)]
 
-STROKES = 4
+STROKES = 3   # the first is the snap from neutral: two compared (the module docstring)
 
 
 @pytest.fixture(scope='module')
