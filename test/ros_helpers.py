@@ -181,9 +181,32 @@ def wait_for_service(client, timeout: float = 10.0) -> None:
         raise TimeoutError(f'service {client.srv_name} not available after {timeout:.1f} s')
 
 
-def wait_for_action(client, timeout: float = 10.0) -> None:
+def wait_for_action(client, node: Node, action_type, name: str, timeout: float = 10.0) -> None:
+    """Wait for an action server, then for its reply path to this node.
+
+    A goal sent as soon as the server is discovered can be answered before the server's
+    reply writer has matched us, and is lost. As flipperctl does (tools/flipperctl.py,
+    _prove_reply_path): a result request for an unknown goal is idempotent, so it is
+    retried until answered; its reader is announced after the action client's, and
+    discovery is ordered, so the goal's reply path is matched too.
+    """
     if not client.wait_for_server(timeout_sec=timeout):
         raise TimeoutError(f'action server not available after {timeout:.1f} s')
+    probe = node.create_client(action_type.Impl.GetResultService, f'{name}/_action/get_result')
+    deadline = time.monotonic() + timeout
+    try:
+        while True:
+            future = probe.call_async(action_type.Impl.GetResultService.Request())
+            try:
+                spin_until(node, future.done, min(1.0, deadline - time.monotonic()),
+                           f'{name} to answer')
+                return
+            except TimeoutError:
+                probe.remove_pending_request(future)
+                if time.monotonic() >= deadline:
+                    raise
+    finally:
+        node.destroy_client(probe)
 
 
 def fill_message(message, values: dict):

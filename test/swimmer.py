@@ -3,7 +3,13 @@
 import time
 
 from rclpy.action import ActionClient
-from ros_helpers import DriverDiagnostics, spin_until, spin_until_future, wait_for_service
+from ros_helpers import (
+    DriverDiagnostics,
+    spin_until,
+    spin_until_future,
+    wait_for_action,
+    wait_for_service,
+)
 from sensor_msgs.msg import JointState
 
 from flipper_interfaces_msgs.action import Swim
@@ -39,7 +45,7 @@ class Swimmer:
     def ready(self) -> 'Swimmer':
         spin_until(self.node, lambda: self.diagnostics.get('active') == 'True', 60.0,
                    'servo_driver active under bringup')
-        assert self.swim.wait_for_server(timeout_sec=30.0)
+        wait_for_action(self.swim, self.node, Swim, self.name('flipper/swim'), 30.0)
         wait_for_service(self.set_gait, 30.0)
         self.call(GaitParams(mode=GaitParams.MODE_STOP))
         spin_until(self.node, lambda: self.states and self.states[-1].phase == 0, 10.0, 'idle')

@@ -63,7 +63,7 @@ def test_swim_action_gives_feedback_and_result_across_processes(ros_node):
     client = ActionClient(ros_node, Swim, 'flipper/swim')
     feedback = []
     with NodeProcess.peer('gait_servers.py'):
-        wait_for_action(client, 20.0)
+        wait_for_action(client, ros_node, Swim, 'flipper/swim', 20.0)
         goal = Swim.Goal(params=_params(math.radians(155)), strokes=3)
         send = client.send_goal_async(
             goal, feedback_callback=lambda f: feedback.append(f.feedback))
