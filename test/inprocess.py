@@ -10,6 +10,7 @@ spin_until and spin_until_future wait on the rig when the probe is on it.
 from collections.abc import Callable, Sequence
 from pathlib import Path
 import threading
+import time
 
 from rcl_interfaces.msg import Log
 import rclpy
@@ -72,7 +73,8 @@ class InProcessGraph:
         self.log: list[Log] = []                 # /rosout of this graph's nodes
         self._log_node = Node('rig_log', context=self.context, start_parameter_services=False,
                               enable_rosout=False)
-        self._log_node.create_subscription(Log, '/rosout', self.log.append, 1000)
+        self._log_since_ns = time.time_ns()
+        self._log_node.create_subscription(Log, '/rosout', self._on_log, 1000)
         self._spin(self._log_node)
         self.probe = self.new_probe('probe')
 
@@ -81,6 +83,15 @@ class InProcessGraph:
 
     def _unspin(self, node: Node) -> None:
         self._threads.pop(id(node)).stop()
+
+    def _on_log(self, message: Log) -> None:
+        """Keep the lines logged since this test began.
+
+        /rosout carries every node of the domain: a previous test's process (a `replay`
+        too) may still be heard after it ended, with its older stamps.
+        """
+        if message.stamp.sec * 1_000_000_000 + message.stamp.nanosec >= self._log_since_ns:
+            self.log.append(message)
 
     def log_text(self) -> str:
         """Return the /rosout lines of this graph's nodes so far, one per line."""
@@ -144,6 +155,7 @@ class InProcessGraph:
         for node in reversed(self.nodes[keep:]):
             self.stop(node)
         self.log.clear()
+        self._log_since_ns = time.time_ns()
         self.errors.clear()
         self._unspin(self.probe)
         self.probe.destroy_node()
