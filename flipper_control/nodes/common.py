@@ -295,8 +295,8 @@ HARD_EXIT_MARGIN_S = 1.0   # then the C-level backstop (faulthandler) if Python 
 def finish_node(node: Node) -> None:
     """Run a node's own stop (park servos, close files, ...), then destroy it.
 
-    The one stop path for the in-process test rig and the container; a node process takes
-    the same two steps in _finish, with its signals ignored and the teardown bounded.
+    The stop path of a node built in-process (the test rig); a node process takes the same
+    two steps in _finish, with its signals ignored and the teardown bounded.
     """
     _own_finish(node)
     node.destroy_node()
