@@ -127,6 +127,7 @@ def graph():
 def probe(graph):
     """Yield the rig's probe node for one test; stop the nodes the test started after it."""
     module_nodes = len(graph.nodes)   # a module fixture's node set stays up
+    graph.forget_log()                # what process tests before it logged is not its own
     try:
         yield graph.probe
     finally:

@@ -70,7 +70,8 @@ class InProcessGraph:
         self.nodes: list[Node] = []
         self._threads: dict[int, _NodeThread] = {}
         self.errors: list[BaseException] = []   # what a callback raised: a crash, as a process
-        self.log: list[Log] = []                 # /rosout of this graph's nodes
+        self.log: list[Log] = []                 # /rosout since the test began
+        self._log_names: set[str] = set()       # the loggers of this graph's nodes
         self._log_node = Node('rig_log', context=self.context, start_parameter_services=False,
                               enable_rosout=False)
         self._log_since_ns = time.time_ns()
@@ -94,8 +95,17 @@ class InProcessGraph:
             self.log.append(message)
 
     def log_text(self) -> str:
-        """Return the /rosout lines of this graph's nodes so far, one per line."""
-        return '\n'.join(m.msg for m in self.log)
+        """Return the /rosout lines of this graph's nodes so far, one per line.
+
+        Only this graph's loggers: a process test of the same module (a `replay` process
+        too) is heard on the same domain, and its lines must not end a wait here.
+        """
+        return '\n'.join(m.msg for m in list(self.log) if m.name in self._log_names)
+
+    def forget_log(self) -> None:
+        """Start the log afresh: a test sees only what was logged since it began."""
+        self.log.clear()
+        self._log_since_ns = time.time_ns()
 
     def assert_healthy(self) -> None:
         """No callback of any node raised (as `process.poll() is None` for a process)."""
@@ -112,6 +122,7 @@ class InProcessGraph:
         node = node_class(name)(namespace=namespace or None, context=self.context,
                                 cli_args=['--ros-args', *ros_args], use_global_arguments=False)
         self.nodes.append(node)
+        self._log_names.add(node.get_logger().name)
         self._spin(node)
         return node
 
@@ -154,8 +165,8 @@ class InProcessGraph:
         """
         for node in reversed(self.nodes[keep:]):
             self.stop(node)
-        self.log.clear()
-        self._log_since_ns = time.time_ns()
+        self.forget_log()
+        self._log_names = {n.get_logger().name for n in self.nodes}
         self.errors.clear()
         self._unspin(self.probe)
         self.probe.destroy_node()
