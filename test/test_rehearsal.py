@@ -103,6 +103,10 @@ def test_the_mock_body_is_the_models_body_and_the_prediction_the_model(rehearsal
     end = _stroke_starts(states)[STROKES] + sum(stroke.durations)
     spin_until(probe, lambda: _seconds(odometry[-1].header.stamp) > end, 10.0, 'the end')
     window = [m for m in shafts if at_rest <= _seconds(m.header.stamp) <= end]
+    # Before the first command frame the channels have no pulses (NaN) and the body is at
+    # rest: the model's integration starts at the first state with every shaft powered.
+    window = window[next(i for i, m in enumerate(window) if all(map(math.isfinite, m.position))):]
+    assert all(math.isfinite(p) for m in window for p in m.position), 'pulses off mid-swim'
     swum = {_seconds(m.header.stamp): m.pose.pose.position.x for m in odometry}
     mock = swum[_seconds(window[-1].header.stamp)]
     integrated = _integrated(geometry, window)
