@@ -33,7 +33,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml', 'LICENSE', 'CHANGELOG.rst']),
-        ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.rules')),
+        ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.rules')
+         + glob('config/*.xml')),
         ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
         ('share/' + PACKAGE + '/urdf', glob('urdf/*.urdf')),
         ('share/' + PACKAGE + '/foxglove', glob('foxglove/*.json')),

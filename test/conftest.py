@@ -13,6 +13,8 @@ from process_guard import (  # noqa: F401 (hooks, found by name)
 )
 import pytest
 
+from flipper_control.dds import configure_dds
+
 _DOMAIN_LOCK_DIR = Path('/tmp/flipper_control_domains')
 
 
@@ -37,6 +39,7 @@ ROS_DOMAIN_ID, _domain_lock = _reserve_domain_id()
 os.environ['ROS_DOMAIN_ID'] = str(ROS_DOMAIN_ID)
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+configure_dds()   # the test process's participants as our processes' (no SHM, 0.5 s)
 
 
 def _interfaces_built() -> bool:

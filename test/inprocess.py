@@ -186,7 +186,11 @@ _graph_of_context: dict[int, InProcessGraph] = {}
 
 def graph_of(node: Node) -> InProcessGraph | None:
     """Return the rig a node belongs to, if any (spin_until waits on it, not spinning)."""
-    return _graph_of_context.get(id(node.context))
+    return graph_of_context(node.context)
+
+
+def graph_of_context(context: Context) -> InProcessGraph | None:
+    return _graph_of_context.get(id(context))
 
 
 def open_graph() -> InProcessGraph:

@@ -176,9 +176,34 @@ def wait_for_publisher(node: Node, topic: str, timeout: float = 10.0) -> None:
     spin_until(node, lambda: node.count_publishers(topic) > 0, timeout, f'a publisher on {topic}')
 
 
+GRAPH_POLL_S = 0.01   # rclpy's own wait_for_service/wait_for_server re-check each 0.25 s
+
+
+def wait_for_graph(ready: Callable[[], bool], context, timeout: float, what: str) -> None:
+    """Wait until a graph query (service or action server ready) is true.
+
+    Discovery updates rmw's graph cache on its own thread, so no spinning is needed; in the
+    rig the query is re-checked at each executor turn, elsewhere every GRAPH_POLL_S.
+    """
+    from inprocess import graph_of_context
+
+    if (graph := graph_of_context(context)) is not None:
+        graph.wait_until(ready, timeout, what)
+        return
+    deadline = time.monotonic() + timeout
+    while not ready():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f'timed out after {timeout:.1f} s waiting for {what}')
+        time.sleep(GRAPH_POLL_S)
+
+
 def wait_for_service(client, timeout: float = 10.0) -> None:
-    if not client.wait_for_service(timeout_sec=timeout):
-        raise TimeoutError(f'service {client.srv_name} not available after {timeout:.1f} s')
+    wait_for_graph(client.service_is_ready, client.context, timeout, f'service {client.srv_name}')
+
+
+def wait_for_server(client, node: Node, name: str, timeout: float = 10.0) -> None:
+    """Wait for an action server to be discovered (wait_for_action also proves replies)."""
+    wait_for_graph(client.server_is_ready, node.context, timeout, f'action server {name}')
 
 
 def wait_for_action(client, node: Node, action_type, name: str, timeout: float = 10.0) -> None:
@@ -190,8 +215,7 @@ def wait_for_action(client, node: Node, action_type, name: str, timeout: float =
     retried until answered; its reader is announced after the action client's, and
     discovery is ordered, so the goal's reply path is matched too.
     """
-    if not client.wait_for_server(timeout_sec=timeout):
-        raise TimeoutError(f'action server not available after {timeout:.1f} s')
+    wait_for_server(client, node, name, timeout)
     probe = node.create_client(action_type.Impl.GetResultService, f'{name}/_action/get_result')
     deadline = time.monotonic() + timeout
     try:

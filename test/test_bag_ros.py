@@ -21,6 +21,7 @@ from ros_helpers import (
     spin_until,
     spin_until_future,
     wait_for_output,
+    wait_for_server,
 )
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -58,7 +59,7 @@ def test_record_the_mock_swim_and_replay_it_onto_a_fresh_driver(graph, probe, tm
                           '_action/feedback,/flipper/swim/_action/status]',
                           '-r', '__node:=action_recorder')
     client = ActionClient(probe, Swim, 'flipper/swim')
-    assert client.wait_for_server(timeout_sec=30)
+    wait_for_server(client, probe, 'flipper/swim', 30.0)
     graph.wait_until(lambda: 'recording /flipper/command' in graph.log_text(), 30.0,
                      'the recorder to subscribe')
     goal = Swim.Goal(params=GaitParams(mode=GaitParams.MODE_SWIM, preset='forward_85'),

@@ -11,7 +11,7 @@ import subprocess
 
 from diagnostic_msgs.msg import DiagnosticArray
 import pytest
-from ros_helpers import NodeProcess, run_main, spin_until, spin_until_future
+from ros_helpers import NodeProcess, run_main, spin_until, spin_until_future, wait_for_service
 from std_srvs.srv import Trigger
 from swimmer import Swimmer
 
@@ -114,12 +114,12 @@ def test_a_goal_to_robot1_moves_only_robot1_and_an_estop_on_robot2_stops_only_ro
     assert _max_swing(two, start_two) < PARK_TOLERANCE_RAD
 
     estop = two.node.create_client(Trigger, two.name('estop'))
-    assert estop.wait_for_service(timeout_sec=10.0)
+    wait_for_service(estop)
     assert spin_until_future(two.node, estop.call_async(Trigger.Request()), 10.0).success
     spin_until(two.node, lambda: two.diagnostics.get('estop') == 'True', 5.0, 'robot2 e-stop')
     assert one.diagnostics.get('estop') == 'False'
     reset = two.node.create_client(Trigger, two.name('reset_estop'))
-    assert reset.wait_for_service(timeout_sec=10.0)
+    wait_for_service(reset)
     assert spin_until_future(two.node, reset.call_async(Trigger.Request()), 10.0).success
 
 

@@ -51,8 +51,8 @@ def test_package_share_and_index_marker():
     share = INSTALL / 'flipper_control' / 'share'
     assert (share / 'flipper_control' / 'package.xml').is_file()
     assert (share / 'ament_index' / 'resource_index' / 'packages' / 'flipper_control').is_file()
-    configs = {p.name for p in (ROOT / 'config').glob('*.yaml')}
-    assert configs <= {p.name for p in (share / 'flipper_control' / 'config').glob('*.yaml')}
+    configs = {p.name for p in (ROOT / 'config').iterdir()}   # YAML, udev rules, DDS profile
+    assert configs <= {p.name for p in (share / 'flipper_control' / 'config').iterdir()}
 
 
 @pytest.mark.install

@@ -13,7 +13,7 @@ import math
 from nav_msgs.msg import Odometry
 import pytest
 from rclpy.action import ActionClient
-from ros_helpers import spin_until, spin_until_future, wait_for_service
+from ros_helpers import spin_until, spin_until_future, wait_for_server, wait_for_service
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -44,7 +44,7 @@ def _swim(node, params: GaitParams, odometry: list, states: list) -> Swim.Result
     reset = node.create_client(Trigger, 'mock_hardware/reset_pose')
     wait_for_service(reset, 60.0)
     swim = ActionClient(node, Swim, 'flipper/swim')
-    assert swim.wait_for_server(timeout_sec=60.0)
+    wait_for_server(swim, node, 'flipper/swim', 60.0)
     spin_until(node, lambda: odometry, 30.0, 'mock/odometry')
     assert spin_until_future(node, reset.call_async(Trigger.Request()), 10.0, 'reset').success
     spin_until(node, lambda: abs(odometry[-1].pose.pose.position.x) < 1e-3, 10.0, 'the origin')

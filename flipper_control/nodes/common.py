@@ -25,6 +25,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 import yaml
 
+from flipper_control.dds import configure_dds
 from flipper_control.hardware.pty_port import mock_link_path
 from flipper_control.namespace import frame_id, robot_name
 from flipper_control.nodes import STOP_REQUESTED
@@ -140,20 +141,6 @@ def _one_line(error: Exception) -> str:
                 lines[0] if lines else type(error).__name__)
 
 
-def prefer_udp_transport(environ: dict = os.environ) -> None:
-    """Use Fast DDS's UDP transport only, unless the user configured the transports.
-
-    With Fast DDS's default shared-memory transport, publish() blocked for 0.1-0.33 s while
-    other processes were starting and matching (measured in gait_phase during the demo:
-    1 watchdog trip in 2 of 4 runs); with UDPv4 only, 0 in 4 (docs/benchmarks.md).
-    """
-    if environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
-        return
-    if 'FASTDDS_BUILTIN_TRANSPORTS' in environ or 'FASTRTPS_DEFAULT_PROFILES_FILE' in environ:
-        return
-    environ['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'
-
-
 def params_files(argv: list[str]) -> list[str]:
     """Return the --params-file arguments of a ROS command line, in order."""
     return [path for flag, path in zip(argv, argv[1:]) if flag == '--params-file']
@@ -237,7 +224,7 @@ class _SignalWake:
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Spin a node in the Jazzy form; a bad configuration exits 2 with one line."""
-    prefer_udp_transport()
+    configure_dds()
     try:
         check_params_files(sys.argv if args is None else args)
     except ConfigurationError as error:

@@ -21,6 +21,7 @@ import time
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 
+from flipper_control.dds import configure_dds
 from flipper_control.hardware.pty_port import mock_link_path
 from flipper_control.namespace import (
     namespace_ros_args,
@@ -31,7 +32,6 @@ from flipper_control.namespace import (
 from flipper_control.nodes.common import (
     check_params_files,
     ConfigurationError,
-    prefer_udp_transport,
     SUPERVISOR_PID_ENV,
 )
 from flipper_control.tools.liveness import DEFAULT_STALL_TIMEOUT_S, HEARTBEATS, LivenessWatch
@@ -252,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
     robot = robot_name(args.namespace)
     run_dir = Path(args.runs_dir) / time.strftime(f'run-{robot}{"-" * bool(robot)}%Y%m%d-%H%M%S')
     supervisor = Supervisor(children(args, run_dir), run_dir / 'logs')
-    prefer_udp_transport()
+    configure_dds()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     try:
         supervisor.watch = LivenessWatch([c.name for c in supervisor.members], args.namespace,

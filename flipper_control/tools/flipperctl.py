@@ -15,8 +15,8 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
+from flipper_control.dds import configure_dds
 from flipper_control.namespace import driver_status, NamespaceError, robot_namespace
-from flipper_control.nodes.common import prefer_udp_transport
 from flipper_control.phases import phase_name
 from flipper_control.tools import EARLY_SIGNALS, EXIT_INTERRUPTED
 from flipper_interfaces_msgs.action import Swim
@@ -349,7 +349,7 @@ def main(argv: list[str] | None = None) -> int:
         namespace = robot_namespace(args.namespace)
     except NamespaceError as error:
         parser.error(str(error))
-    prefer_udp_transport()
+    configure_dds()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     ctl = Ctl(args.timeout, namespace)
     for signum in (signal.SIGINT, signal.SIGTERM):
