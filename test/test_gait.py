@@ -85,6 +85,19 @@ def test_stop_in_push_finishes_the_push_then_parks():
     assert (parked.left.spread, parked.left.swing) == (0.0, 0.0)
 
 
+def test_halt_idles_at_once_and_nothing_restarts_until_a_new_gait():
+    machine = GaitMachine()
+    machine.set_gait(SWIM, 0.0, strokes=5)
+    machine.step(0.05)
+    machine.set_gait(SWIM.with_values(push_velocity=3.0), 0.06)   # pending at the next stroke
+    machine.halt()   # the e-stop: in the middle of the push
+    assert machine.step(0.07).phase == Phase.IDLE
+    assert {machine.step(t).phase for t in np.arange(0.1, 5.0, 0.01)} == {Phase.IDLE}
+    assert machine.strokes_target == 0
+    machine.set_gait(SWIM, 5.0)
+    assert machine.step(5.01).phase == Phase.PUSH and machine.gait == SWIM
+
+
 def _tick(machine: GaitMachine, start: float, end: float, period: float = 0.01):
     """Step the machine as the node's timer does, from start to end (s); the last output."""
     output = None

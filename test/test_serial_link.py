@@ -98,3 +98,37 @@ def test_discarding_input_on_a_vanished_port_never_raises(device):
             link.write(b'\x84\x00\x70\x2e')
             time.sleep(0.01)
     assert not link.is_open
+
+
+@pytest.mark.parametrize('kind', ['file', 'directory', 'link_to_a_file'])
+def test_the_mock_never_replaces_or_deletes_a_users_path(tmp_path, kind):
+    link = tmp_path / 'maestro'
+    mine = tmp_path / 'notes.txt'
+    mine.write_text('pool log')
+    {'file': lambda: link.write_text('calibration'), 'directory': link.mkdir,
+     'link_to_a_file': lambda: link.symlink_to(mine)}[kind]()
+    port = PtyPort(str(link))
+    with pytest.raises(SerialLinkError, match=f'mock link {link} (is an existing|points at)'):
+        port.open()
+    port.close()
+    assert not port.is_open and mine.read_text() == 'pool log'
+    assert link.is_dir() if kind == 'directory' else (link.exists() or link.is_symlink())
+    if kind == 'file':
+        assert link.read_text() == 'calibration'
+
+
+@pytest.mark.parametrize('stale', ['dangling', 'an_old_pty'])
+def test_a_stale_link_is_replaced_and_only_our_own_link_removed(tmp_path, stale):
+    link = tmp_path / 'maestro'
+    old = PtyPort(str(link))
+    if stale == 'dangling':
+        link.symlink_to(tmp_path / 'gone')
+    else:
+        old.open()
+    port = PtyPort(str(link))
+    device = port.open()
+    assert str(link.readlink()) == device
+    old.close()   # the old mock ending must not take the new mock's link away
+    assert link.is_symlink()
+    port.close()
+    assert not link.is_symlink()

@@ -263,6 +263,35 @@ def test_configure_fails_cleanly_on_a_missing_port(graph, probe, tmp_path):
     graph.assert_healthy()   # the driver stays up, unconfigured
 
 
+def test_a_driver_built_again_in_the_same_process_still_logs(graph, probe, tmp_path):
+    # A stopped driver that lingers until garbage collection kept its /rosout registration;
+    # collected after the next one of its name was built, it took that one's logging away.
+    import gc
+
+    gc.disable()
+    try:
+        first = graph.start('servo_driver', '-p', f'port:={tmp_path / "first"}',
+                            '-p', 'autostart:=true')
+        _logged(graph, f'cannot open serial port {tmp_path / "first"}')
+        graph.stop(first)
+        del first
+        graph.start('servo_driver', '-p', f'port:={tmp_path / "second"}', '-p', 'autostart:=true')
+        gc.collect()
+        _logged(graph, f'cannot open serial port {tmp_path / "second"}')   # retried each 1 s
+    finally:
+        gc.enable()
+
+
+def test_the_mock_refuses_a_users_file_as_its_link_and_keeps_it(graph, probe, tmp_path):
+    from flipper_control.nodes.common import ConfigurationError
+
+    mine = tmp_path / 'maestro'
+    mine.write_text('keep me')
+    with pytest.raises(ConfigurationError, match=f'mock link {mine} is an existing file'):
+        graph.start('mock_hardware', '-p', f'link_path:={mine}')
+    assert mine.read_text() == 'keep me'
+
+
 def test_configure_fails_cleanly_on_a_bad_calibration(graph, probe, tmp_path):
     bad = tmp_path / 'calibration.yaml'
     bad.write_text('joints: {}\n')

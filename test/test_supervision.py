@@ -76,6 +76,21 @@ def test_a_regular_file_as_hardware_is_refused_at_once(tmp_path):
                                      'device (a Maestro is /dev/ttyACM0 or /dev/serial/by-id/...)')
 
 
+def test_a_users_file_or_directory_as_the_mock_link_is_refused_and_kept(tmp_path):
+    mine = tmp_path / 'maestro'
+    mine.write_text('keep me')
+    result = run_main(bringup_main, '--link', str(mine))
+    assert result.returncode == 2
+    assert result.stderr.strip() == (f'bringup: error: mock link {mine} is an existing file, '
+                                     'not a symlink the mock made: choose another path')
+    assert mine.read_text() == 'keep me'
+    folder = tmp_path / 'folder'
+    folder.mkdir()
+    result = run_main(bringup_main, '--link', str(folder))
+    assert result.returncode == 2 and 'is an existing directory' in result.stderr
+    assert folder.is_dir()
+
+
 @pytest.mark.parametrize('value', ['nan', '0', '-1'])
 def test_a_stall_timeout_that_could_never_fire_is_refused(value):
     result = run_main(bringup_main, '--stall-timeout', value)

@@ -7,7 +7,7 @@ import math
 import shutil
 
 from action_msgs.msg import GoalStatus
-from geometry_msgs.msg import Twist, Vector3Stamped
+from geometry_msgs.msg import Twist, Vector3, Vector3Stamped
 import pytest
 from ros_helpers import (
     run_main,
@@ -15,6 +15,7 @@ from ros_helpers import (
     spin_until_future,
     wait_for_service,
 )
+from std_srvs.srv import Trigger
 from swimmer import Swimmer
 
 from flipper_control.hardware.calibration import JOINTS
@@ -128,6 +129,43 @@ def test_cancel_finishes_at_a_safe_point_and_parks(swimmer):
         < 0.02, 5.0, 'parked at the mock')
 
 
+def _trigger(swimmer, name: str):
+    client = swimmer.node.create_client(Trigger, swimmer.name(name))
+    wait_for_service(client)
+    return spin_until_future(swimmer.node, client.call_async(Trigger.Request()), 10.0, name)
+
+
+def test_an_estop_aborts_the_swim_and_the_reset_starts_nothing(graph, swimmer):
+    feedback = []
+    handle = swimmer.send('forward_35', 0, feedback)
+    spin_until(swimmer.node, lambda: any(f.stroke >= 1 for f in feedback), 10.0, 'a stroke')
+    assert _trigger(swimmer, 'estop').success
+    result = spin_until_future(swimmer.node, handle.get_result_async(), 5.0, 'result')
+    assert result.status == GoalStatus.STATUS_ABORTED and 'e-stop' in result.result.message
+    spin_until(swimmer.node, lambda: swimmer.states[-1].phase == 0, 2.0, 'the gait idle')
+    stroke = swimmer.states[-1].stroke
+    try:
+        # While e-stopped nothing starts motion: a goal, set_gait, start or cmd_vel.
+        refused = spin_until_future(swimmer.node, swimmer.swim.send_goal_async(Swim.Goal(
+            params=GaitParams(mode=GaitParams.MODE_SWIM, preset='forward_85'))), 10.0, 'goal')
+        assert not refused.accepted
+        response = swimmer.call(GaitParams(mode=GaitParams.MODE_SWIM, preset='forward_85'))
+        assert not response.success and 'e-stop engaged' in response.message
+        start = _trigger(swimmer, 'flipper/start')
+        assert not start.success and 'e-stop engaged' in start.message
+        swimmer.node.create_publisher(Twist, swimmer.name('cmd_vel'), 10).publish(
+            Twist(linear=Vector3(x=0.1)))
+        graph.wait_until(lambda: 'cmd_vel rejected (' in graph.log_text(), 5.0, 'the refusal')
+    finally:
+        assert _trigger(swimmer, 'reset_estop').success
+    spin_until(swimmer.node, lambda: swimmer.diagnostics.get('estop') == 'False', 5.0, 'reset')
+    swimmer.observe(1.0)   # more than a stroke of forward_35 would need to begin
+    assert {s.phase for s in swimmer.states[-10:]} == {0} and swimmer.states[-1].stroke == stroke
+    again = swimmer.send('forward_85', 1)   # a new goal moves it again
+    result = spin_until_future(swimmer.node, again.get_result_async(), 20.0, 'the new goal')
+    assert result.status == GoalStatus.STATUS_SUCCEEDED and result.result.strokes_completed == 1
+
+
 def test_a_new_goal_preempts_cleanly(swimmer):
     running = []
     first = swimmer.send('forward_35', 0, running)
@@ -150,12 +188,13 @@ def test_a_nominal_run_has_no_watchdog_trip(swimmer):
         return int(swimmer.diagnostics['watchdog_trips'])
 
     before = trips()   # ready() has had answers from the driver and the gait: all matched
+    estops = swimmer.diagnostics['estops']   # the module's set: an earlier test may e-stop
     for preset, strokes in (('forward_85', 2), ('turn_left_85', 1)):
         handle = swimmer.send(preset, strokes)
         spin_until_future(swimmer.node, handle.get_result_async(), 20.0, f'{preset} result')
         swimmer.observe(1.0)   # idle: commands keep coming
     assert trips() == before, swimmer.diagnostics
-    assert swimmer.diagnostics['estops'] == '0'
+    assert swimmer.diagnostics['estops'] == estops
 
 
 @pytest.mark.parametrize(('params', 'reason'), [

@@ -78,6 +78,17 @@ class GaitMachine:
         elif self.swimming and self._stop_deadline is None:
             self._stop_deadline = now + MAX_STOP_DELAY_S
 
+    def halt(self) -> None:
+        """E-stop: IDLE at once, forgetting any pending gait and stroke target.
+
+        The driver has already cut the pulses, so there is no safe point to wait for; after a
+        reset the machine stays idle until a new gait is set (ISO 13850: a reset never
+        restarts motion by itself).
+        """
+        self._pending, self.strokes_target = None, 0
+        if self.phase != Phase.IDLE:
+            self._park()
+
     def _enter(self, phase: int, now: float) -> None:
         self.phase, self._phase_start, self._changed = phase, now, True
 

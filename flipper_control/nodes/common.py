@@ -61,6 +61,13 @@ def robot_frame(node: Node, frame: str) -> str:
     return frame_id(node.get_namespace(), frame)
 
 
+# servo_driver's latched e-stop state (std_msgs/Bool): gait_phase stops on True and, after
+# False, waits for a new start or goal. Transient local: a late subscriber hears it at once.
+ESTOP_STATE_TOPIC = 'estop_state'
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
 def qos_for(publishers, depth: int) -> QoSProfile:
     """Match the publishers: best effort if any is, transient local only if all are."""
     reliability = (ReliabilityPolicy.BEST_EFFORT if any(

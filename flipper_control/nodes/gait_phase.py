@@ -10,6 +10,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
 from rclpy.task import Future
+from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from flipper_control.gait.errors import GaitError
@@ -32,6 +33,8 @@ from flipper_control.model.stroke import predict_swim
 from flipper_control.nodes.common import (
     ConfigurationError,
     describe,
+    ESTOP_STATE_TOPIC,
+    LATCHED_QOS,
     read_parameters,
     robot_frame,
     run_node,
@@ -57,6 +60,7 @@ PREDICTED_SWIM_S = 20.0
 MIN_PREDICTED_STROKES = 3
 SWIM_RESULT_KEPT_S = 60
 STATE_HISTORY_DEPTH = 130   # 10 s of 10 Hz states and 3 phase changes per second
+ESTOPPED_REFUSAL = 'e-stop engaged: reset_estop, then start or send a goal again'
 
 
 @dataclass(frozen=True)
@@ -96,6 +100,8 @@ class GaitPhase(Node):
         self.water_speed = 0.0
         self.water_note = ''
         self.active_goal = None
+        self.estopped = False   # servo_driver's latch (estop_state): no motion until reset
+        self.estops = 0         # e-stops heard: a goal running across one is aborted
         self.rejected_inputs = 0   # cmd_vel / water_current that made no valid gait
         self._wakeup = Future()
         # The stroke model takes ~0.1 s: never on the control timer's thread of work.
@@ -112,6 +118,7 @@ class GaitPhase(Node):
         self.create_service(Trigger, 'flipper/stop', self._on_stop)
         self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, 10)
         self.create_subscription(Vector3Stamped, 'water_current', self._on_water, 10)
+        self.create_subscription(Bool, ESTOP_STATE_TOPIC, self._on_estop_state, LATCHED_QOS)
         # Results kept 60 s, not rclpy's 900: every kept goal is in each status message, and
         # thousands of them (bench/fuzz.py) slowed goal responses beyond 5 s.
         ActionServer(self, Swim, 'flipper/swim', execute_callback=self._execute_swim,
@@ -160,6 +167,8 @@ class GaitPhase(Node):
         if gait.mode == MODE_STOP and not gait.preset:   # a stop needs no valid swim fields
             self.machine.request_stop(self.now())
             return self.machine.gait.with_values(mode=MODE_STOP)
+        if self.estopped and gait.mode != MODE_STOP:
+            raise GaitError(ESTOPPED_REFUSAL)
         applied = self._limited(resolve(gait, self.presets))
         if applied.mode != MODE_STOP:
             self.requested = applied
@@ -186,7 +195,11 @@ class GaitPhase(Node):
         return response
 
     def _on_start(self, request, response: Trigger.Response) -> Trigger.Response:
-        self._apply(self.requested.with_values(mode=MODE_SWIM))
+        try:
+            self._apply(self.requested.with_values(mode=MODE_SWIM))
+        except GaitError as error:
+            response.success, response.message = False, str(error)
+            return response
         name = self.requested.preset or 'custom'
         response.success, response.message = True, f'swimming ({name})'
         return response
@@ -223,6 +236,21 @@ class GaitPhase(Node):
         if changed and self.machine.swimming:
             self._apply_or_reject('water_current', self.requested, self.machine.strokes_target)
 
+    def _on_estop_state(self, message: Bool) -> None:
+        """Stop at once on an e-stop; after the reset stay idle (ISO 13850: no restart)."""
+        if message.data == self.estopped:
+            return
+        self.estopped = message.data
+        if self.estopped:
+            self.estops += 1
+            self.machine.halt()
+            if not self._wakeup.done():   # the Swim goal aborts
+                self._wakeup.set_result(True)
+            self.get_logger().error('e-stop engaged: gait stopped; after reset_estop it stays '
+                                    'idle until a new start or goal')
+        else:
+            self.get_logger().info('e-stop reset: idle until a new start or goal')
+
     def _apply_or_reject(self, source: str, gait: Gait, strokes: int = 0) -> None:
         """Apply a gait a topic asked for; a bad one is logged and counted, never raised."""
         try:
@@ -239,6 +267,9 @@ class GaitPhase(Node):
         return gait_from_msg(goal.params).with_values(mode=MODE_SWIM)
 
     def _on_goal(self, goal_request: Swim.Goal) -> GoalResponse:
+        if self.estopped:
+            self.get_logger().warn(f'swim goal rejected: {ESTOPPED_REFUSAL}')
+            return GoalResponse.REJECT
         try:
             self._limited(resolve(self._goal_gait(goal_request), self.presets))
         except GaitError as error:
@@ -248,6 +279,7 @@ class GaitPhase(Node):
 
     async def _execute_swim(self, goal_handle) -> Swim.Result:
         self.active_goal = goal_handle   # a newer goal preempts this one
+        estops_before = self.estops
         goal = goal_handle.request
         result = Swim.Result()
         try:
@@ -268,6 +300,11 @@ class GaitPhase(Node):
             result.strokes_completed, result.predicted_distance = done, predicted
             if self.active_goal is not goal_handle:
                 result.message = 'preempted by a newer goal'
+                goal_handle.abort()
+                return result
+            if self.estops != estops_before:
+                self.active_goal = None
+                result.message = f'aborted: e-stop engaged after {done} strokes'
                 goal_handle.abort()
                 return result
             if goal_handle.is_cancel_requested and not cancelling:

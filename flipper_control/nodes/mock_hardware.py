@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from flipper_control.hardware.calibration import JOINTS, load_calibration
-from flipper_control.hardware.errors import CalibrationError
+from flipper_control.hardware.errors import CalibrationError, SerialLinkError
 from flipper_control.hardware.mock_device import DEVICE_FAULTS, MockMaestro
 from flipper_control.hardware.mock_server import MockServer
 from flipper_control.hardware.pty_port import MOCK_LINK, PtyPort
@@ -130,7 +130,10 @@ class MockHardware(Node):
         self.server.start()
 
     def _open_port(self) -> None:
-        device = self.port.open()
+        try:
+            device = self.port.open()
+        except SerialLinkError as error:   # a user's file at the link path: never replaced
+            raise ConfigurationError(str(error)) from error
         self.get_logger().info(f'mock Maestro on {device}, link {self.port.link}')
 
     def _publish(self) -> None:
@@ -234,7 +237,10 @@ class MockHardware(Node):
     def _clear_locked(self) -> None:
         self.device.clear_faults()
         if not self.port.is_open:
-            self._open_port()
+            try:
+                self._open_port()
+            except ConfigurationError as error:   # the path was taken while the link was down
+                self.get_logger().error(f'cannot restore the link: {error}')
 
     def finish(self) -> None:
         if self._reopen_timer is not None:

@@ -37,6 +37,8 @@ from flipper_control.namespace import DRIVER_STATUS_SUFFIX
 from flipper_control.nodes.common import (
     declare_executor,
     describe,
+    ESTOP_STATE_TOPIC,
+    LATCHED_QOS,
     port_or_mock_link,
     read_parameters,
     robot_frame,
@@ -96,6 +98,10 @@ class ServoDriver(LifecycleNode):
         self.create_subscription(Bool, 'estop_lock', self._on_estop_lock, 10)
         self.create_service(Trigger, 'estop', self._on_estop)
         self.create_service(Trigger, 'reset_estop', self._on_reset_estop)
+        self.estop_state_pub = self.create_publisher(Bool, ESTOP_STATE_TOPIC, LATCHED_QOS)
+        self._estop_state_lock = threading.Lock()
+        self._estop_published: bool | None = None
+        self._publish_estop_state()
         self.configure_failure = ''
         # Twice a second: bringup takes diagnostics as the driver's heartbeat (1 s to stall).
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._diagnostics, clock=self.steady)
@@ -248,6 +254,16 @@ class ServoDriver(LifecycleNode):
         self.finish()
         return TransitionCallbackReturn.SUCCESS
 
+    def destroy_node(self) -> None:
+        """Destroy the lifecycle state machine too, at once.
+
+        rclpy 7.1's LifecycleNode leaves it to garbage collection, and it keeps the rcl node
+        alive with its /rosout registration: a driver of the same name built after this one
+        in the process (the test rig, a container) then logged nowhere.
+        """
+        super().destroy_node()
+        self._state_machine.destroy_when_not_in_use()
+
     def finish(self) -> None:
         """Park, then stop pulses and close the port, on any exit (Ctrl-C included)."""
         if self.core is not None:
@@ -308,6 +324,7 @@ class ServoDriver(LifecycleNode):
         with self.lock:
             engaged = self.core.estop(why)
         self.io.wake()
+        self._publish_estop_state()
         if engaged:
             self.get_logger().error(f'E-STOP engaged ({why}): no pulses until reset_estop')
 
@@ -326,6 +343,7 @@ class ServoDriver(LifecycleNode):
             return response
         with self.lock:
             response.success, response.message = self.core.reset_estop(time.monotonic())
+        self._publish_estop_state()
         if response.success:
             self.get_logger().info(response.message)
         else:
@@ -339,8 +357,18 @@ class ServoDriver(LifecycleNode):
             engaged = self.core.lock(message.data, time.monotonic())
         if engaged:
             self.io.wake()
+            self._publish_estop_state()
             self.get_logger().error('E-STOP engaged (estop_lock true): no pulses until '
                                     'reset_estop')
+
+    def _publish_estop_state(self) -> None:
+        """Publish the latch on estop_state when it changed (from any thread)."""
+        with self._estop_state_lock:
+            with self.lock:
+                estopped = self.core is not None and self.core.estopped
+            if estopped != self._estop_published:
+                self._estop_published = estopped
+                self.estop_state_pub.publish(Bool(data=estopped))
 
     # Feedback and diagnostics.
     def _publish_joints(self, angles: dict[str, float]) -> None:
@@ -368,10 +396,12 @@ class ServoDriver(LifecycleNode):
             logger.warn(text, throttle_duration_sec=LOG_THROTTLE_S)
         elif level == 'event':
             logger.warn(text)
+            self._publish_estop_state()   # e.g. estop_lock went silent
         else:
             logger.info(text)
 
     def _diagnostics(self) -> None:
+        self._publish_estop_state()   # any path the calls above missed, within 0.5 s
         status = DiagnosticStatus(name=self.get_fully_qualified_name() + DRIVER_STATUS_SUFFIX,
                                   hardware_id=f'pololu_maestro@{self.port}')
         values = self._diagnostic_values(status)

@@ -22,7 +22,8 @@ import rclpy
 from rclpy.signals import SignalHandlerOptions
 
 from flipper_control.dds import configure_dds
-from flipper_control.hardware.pty_port import mock_link_path
+from flipper_control.hardware.errors import SerialLinkError
+from flipper_control.hardware.pty_port import mock_link_path, PtyPort
 from flipper_control.namespace import (
     namespace_ros_args,
     NamespaceError,
@@ -210,6 +211,11 @@ def check_arguments(args: argparse.Namespace) -> str | None:
         if not stat.S_ISCHR(mode):
             return (f'serial port {args.hardware} is not a character device (a Maestro is '
                     f'/dev/ttyACM0 or /dev/serial/by-id/...)')
+    else:
+        try:
+            PtyPort(args.link).check_link()
+        except SerialLinkError as error:
+            return str(error)
     return None
 
 
