@@ -171,14 +171,20 @@ def test_flipperctl_status_names_each_source_that_never_came(fleet):
         'flipperctl: nothing on flipper/estimate (is the estimator running?) within 1 s']
 
 
-def test_a_signal_while_flipperctl_waits_for_a_service_exits_130(fleet):
+def test_a_signal_while_flipperctl_waits_for_a_service_exits_130(fleet, module_ros_node):
     process = subprocess.Popen([shutil.which('flipperctl'), '--namespace', 'robot9', '--timeout',
                                 '30', 'start'], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                text=True)
     try:
-        out, err = process.communicate(timeout=3.0)
-    except subprocess.TimeoutExpired:   # still waiting for the service, as it should be
+        # Its node in the graph: it is up and waiting for robot9's service (none exists).
+        spin_until(module_ros_node, lambda: ('flipperctl', '/robot9') in
+                   module_ros_node.get_node_names_and_namespaces() or process.poll() is not None,
+                   20.0, 'flipperctl waiting')
         process.send_signal(signal.SIGINT)
         out, err = process.communicate(timeout=10.0)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
     assert process.returncode == 130, (out, err)
     assert err.strip() == 'flipperctl: interrupted by SIGINT'

@@ -106,6 +106,15 @@ def _tick(machine: GaitMachine, start: float, end: float, period: float = 0.01):
     return output
 
 
+def test_steering_a_bounded_swim_keeps_its_stroke_count():
+    machine = GaitMachine()
+    machine.set_gait(SWIM, 0.0, strokes=2)
+    _tick(machine, 0.0, 0.3)
+    machine.set_gait(SWIM.with_values(push_velocity=3.0), 0.3)   # set_gait or cmd_vel: steers
+    assert _tick(machine, 0.3, 30.0).phase == Phase.IDLE
+    assert machine.strokes_done == 2 and machine.gait.push_velocity == 3.0
+
+
 def test_stop_in_recover_parks_at_once():
     machine = GaitMachine()
     machine.set_gait(SWIM, 0.0)

@@ -36,6 +36,7 @@ class Rig:
         self.node = node
         self.mock: dict[str, float] = {}
         self.mock_history: list[dict[str, float]] = []
+        self.mock_stamp = 0.0   # header stamp of the latest mock/joint_states (s)
         self.measured: list[tuple[float, dict[str, float]]] = []
         self.diagnostics = DriverDiagnostics(node)
         node.create_subscription(JointState, 'mock/joint_states', self._on_mock, 10)
@@ -45,6 +46,7 @@ class Rig:
     def _on_mock(self, message: JointState) -> None:
         self.mock = dict(zip(message.name, message.position))
         self.mock_history.append(self.mock)
+        self.mock_stamp = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
 
     def _on_measured(self, message: JointState) -> None:
         self.measured.append((time.monotonic(), dict(zip(message.name, message.position))))
@@ -282,6 +284,24 @@ def test_a_driver_built_again_in_the_same_process_still_logs(graph, probe, tmp_p
         gc.enable()
 
 
+@pytest.mark.parametrize('name', ['servo_driver', 'gait_phase'])
+def test_a_stopped_node_leaves_the_graph_without_garbage_collection(graph, probe, name):
+    # A lifecycle state machine or an action server kept the rcl node until GC ran.
+    import gc
+
+    gc.disable()
+    try:
+        node = graph.start(name, namespace='gone')
+        graph.wait_until(lambda: (name, '/gone') in probe.get_node_names_and_namespaces(),
+                         10.0, f'/gone/{name} in the graph')
+        graph.stop(node)
+        del node
+        graph.wait_until(lambda: (name, '/gone') not in probe.get_node_names_and_namespaces(),
+                         5.0, f'/gone/{name} gone from the graph')
+    finally:
+        gc.enable()
+
+
 def test_the_mock_refuses_a_users_file_as_its_link_and_keeps_it(graph, probe, tmp_path):
     from flipper_control.nodes.common import ConfigurationError
 
@@ -402,14 +422,16 @@ def test_a_frozen_driver_is_caught_by_the_maestros_own_serial_timeout(process_ri
     rig = process_rig
     rig.hold(2.0, 2.0, 0.4, lambda: rig.near(left_spread_servo=1.0, left_swing=0.4), 10.0, 'pose')
     rig.driver_process.process.send_signal(signal.SIGSTOP)   # the host stops talking
-    frozen = time.monotonic()
+    frozen = time.time()   # the clock of the mock's stamps (system time, this host)
     try:
         spin_until(rig.node, lambda: all(math.isnan(v) for v in rig.mock.values()), 3.0,
                    'the mock sending the servos home (pulses off)')
-        went_home = time.monotonic() - frozen
+        went_home = rig.mock_stamp - frozen   # in the mock's own time, not the delivery's
     finally:
         rig.driver_process.process.send_signal(signal.SIGCONT)
-    assert went_home < 0.3 + 0.2   # the timeout, plus the mock's 50 Hz publishing
+    # The 0.3 s timeout, the mock's 50 Hz step and 0.2 s for its process to be scheduled on
+    # a loaded 2-core machine; delivery to this test is not counted (once 0.7 s late).
+    assert went_home < 0.3 + 0.2
     spin_until(rig.node, lambda: 'SERIAL_TIMEOUT' in rig.diagnostics.get('maestro_errors', ''),
                5.0, 'the driver reading the timeout in the error register')
 

@@ -53,22 +53,27 @@ class GaitMachine:
     def swimming(self) -> bool:
         return self.phase in SWIMMING
 
-    def set_gait(self, gait: Gait, now: float, strokes: int = 0) -> None:
-        """Apply a validated gait: SWIM starts (or changes at the next stroke), STOP parks."""
+    def set_gait(self, gait: Gait, now: float, strokes: int | None = None) -> None:
+        """Apply a validated gait: SWIM starts (or changes at the next stroke), STOP parks.
+
+        strokes bounds the swim from now (0 = until stopped); None steers a running swim
+        and keeps its bound and count (a Swim goal's count holds whatever steers it).
+        """
         if gait.mode == MODE_STOP:
             self.request_stop(now)
             self.gait = gait if not self.swimming else self.gait
             return
         self._stop_deadline = None
-        self.strokes_target = strokes
+        steering = strokes is None and self.swimming
+        if not steering:
+            self.strokes_target, self.strokes_done = strokes or 0, 0
         if gait.mode == MODE_HOLD:
             self.gait = gait
             self._enter(Phase.HOLD, now)
         elif self.swimming:
             self._pending = gait     # never change a stroke half way
-            self.strokes_done = 0
         else:
-            self.gait, self.stroke, self.strokes_done = gait, 1, 0
+            self.gait, self.stroke = gait, 1
             self._enter(Phase.PUSH, now)
 
     def request_stop(self, now: float) -> None:

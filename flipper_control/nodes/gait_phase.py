@@ -24,7 +24,7 @@ from flipper_control.gait.params import (
     MODE_SWIM,
     resolve,
 )
-from flipper_control.gait.steering import adapt_to_current, TwistMap
+from flipper_control.gait.steering import adapt_to_current, TWIST_DEADBAND, TwistMap
 from flipper_control.hardware.calibration import load_calibration
 from flipper_control.hardware.errors import CalibrationError
 from flipper_control.model.errors import ModelError
@@ -121,12 +121,24 @@ class GaitPhase(Node):
         self.create_subscription(Bool, ESTOP_STATE_TOPIC, self._on_estop_state, LATCHED_QOS)
         # Results kept 60 s, not rclpy's 900: every kept goal is in each status message, and
         # thousands of them (bench/fuzz.py) slowed goal responses beyond 5 s.
-        ActionServer(self, Swim, 'flipper/swim', execute_callback=self._execute_swim,
-                     goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
-                     result_timeout=SWIM_RESULT_KEPT_S)
+        self.swim_server = ActionServer(
+            self, Swim, 'flipper/swim', execute_callback=self._execute_swim,
+            goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
+            result_timeout=SWIM_RESULT_KEPT_S)
         self.create_timer(1.0 / self.params.rate, self._tick)
         self.create_timer(1.0 / self.params.state_rate, self._publish_state)
         self._last_output = None
+
+    def destroy_node(self) -> None:
+        """Destroy the Swim action server and the predictor's thread with the node.
+
+        rclpy's destroy_node leaves waitables to garbage collection, and the action server
+        keeps the rcl node alive with its /rosout registration until then (servo_driver's
+        lifecycle state machine did the same).
+        """
+        self.swim_server.destroy()
+        self._predictor.shutdown(wait=False, cancel_futures=True)
+        super().destroy_node()
 
     def _load_config(self) -> None:
         try:
@@ -162,8 +174,11 @@ class GaitPhase(Node):
             self.get_logger().warn(note)
         return applied
 
-    def _apply(self, gait: Gait, strokes: int = 0) -> Gait:
-        """Resolve, validate, limit and hand a gait to the machine; raise GaitError if bad."""
+    def _apply(self, gait: Gait, strokes: int | None = None) -> Gait:
+        """Resolve, validate, limit and hand a gait to the machine; raise GaitError if bad.
+
+        strokes None steers: a running swim (a Swim goal's too) keeps its stroke bound.
+        """
         if gait.mode == MODE_STOP and not gait.preset:   # a stop needs no valid swim fields
             self.machine.request_stop(self.now())
             return self.machine.gait.with_values(mode=MODE_STOP)
@@ -216,6 +231,12 @@ class GaitPhase(Node):
             self.get_logger().warn(f'cmd_vel with NaN/inf ignored ({self.rejected_inputs} so far)',
                                    throttle_duration_sec=2.0)
             return
+        if message.linear.x < -TWIST_DEADBAND:
+            self.rejected_inputs += 1
+            self.get_logger().warn(f'cmd_vel rejected ({self.rejected_inputs} so far): linear.x '
+                                   f'{message.linear.x:g} m/s, but the robot swims forward only '
+                                   '(a zero twist stops)', throttle_duration_sec=2.0)
+            return
         if not self._twist_map.done():
             self.get_logger().warn('cmd_vel ignored: the model tables are still being built',
                                    throttle_duration_sec=2.0)
@@ -234,7 +255,7 @@ class GaitPhase(Node):
         changed = (speed > 0) != (self.water_speed > 0) or abs(speed - self.water_speed) > 0.01
         self.water_speed = speed
         if changed and self.machine.swimming:
-            self._apply_or_reject('water_current', self.requested, self.machine.strokes_target)
+            self._apply_or_reject('water_current', self.requested)
 
     def _on_estop_state(self, message: Bool) -> None:
         """Stop at once on an e-stop; after the reset stay idle (ISO 13850: no restart)."""
@@ -251,10 +272,10 @@ class GaitPhase(Node):
         else:
             self.get_logger().info('e-stop reset: idle until a new start or goal')
 
-    def _apply_or_reject(self, source: str, gait: Gait, strokes: int = 0) -> None:
+    def _apply_or_reject(self, source: str, gait: Gait) -> None:
         """Apply a gait a topic asked for; a bad one is logged and counted, never raised."""
         try:
-            self._apply(gait, strokes)
+            self._apply(gait)
         except GaitError as error:
             self.rejected_inputs += 1
             self.get_logger().warn(f'{source} rejected ({self.rejected_inputs} so far): {error}',

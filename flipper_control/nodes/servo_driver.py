@@ -234,6 +234,7 @@ class ServoDriver(LifecycleNode):
         with self.lock:
             self.core.activate()
         self.get_logger().info('active: accepting flipper/command')
+        self._diagnostics()   # a state change is on /diagnostics at once, not at the next tick
         return TransitionCallbackReturn.SUCCESS
 
     def on_deactivate(self, state: State) -> TransitionCallbackReturn:
@@ -333,6 +334,7 @@ class ServoDriver(LifecycleNode):
             response.success, response.message = False, 'not configured: no pulses are sent'
             return response
         self._engage_estop('estop service')
+        self._diagnostics()
         response.success, response.message = True, 'e-stop latched: pulses off'
         return response
 
@@ -344,6 +346,7 @@ class ServoDriver(LifecycleNode):
         with self.lock:
             response.success, response.message = self.core.reset_estop(time.monotonic())
         self._publish_estop_state()
+        self._diagnostics()
         if response.success:
             self.get_logger().info(response.message)
         else:
