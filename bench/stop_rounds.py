@@ -1,22 +1,24 @@
-"""Stop the robot side's node processes with SIGTERM / SIGINT while messages flow, N rounds.
+"""Stop the robot side's node processes with each stop signal while messages flow, N rounds.
 
 Run: source scripts/env.sh && python bench/stop_rounds.py [--rounds 20]
 Each round starts mock_hardware, servo_driver, gait_phase, estimator and recorder as
 processes, waits for estimates and joint states, signals them all and waits for each exit
-(alternating SIGTERM and SIGINT). Prints the failures (an exit code other than 0, a
-traceback, a teardown past its bound) and the stop times: median, p99 and max.
+(SIGINT, SIGTERM and SIGHUP in turn: flipper_control/stop_signals.py). Prints the failures
+(an exit code other than 0, a traceback, a teardown past its bound) and the stop times:
+median, p99 and max.
 """
 
 import argparse
 import os
 from pathlib import Path
 import random
-import signal
 import sys
 import tempfile
 
 import numpy as np
 import rclpy
+
+from flipper_control.stop_signals import STOP_SIGNALS
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
 from stop_rounds import stop_round, TrafficWatch  # noqa: E402
@@ -34,7 +36,7 @@ def main() -> int:
     failures, stop_times = [], []
     with tempfile.TemporaryDirectory() as folder:
         for round_number in range(args.rounds):
-            stop_signal = signal.SIGINT if round_number % 2 else signal.SIGTERM
+            stop_signal = STOP_SIGNALS[round_number % len(STOP_SIGNALS)]
             failed, times = stop_round(watch, Path(folder), round_number, stop_signal)
             failures += failed
             stop_times += times

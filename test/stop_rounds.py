@@ -66,5 +66,5 @@ def stop_round(watch: TrafficWatch, folder: Path, round_number: int,
             output = node.output()
             if code != 0 or 'Traceback' in output or 'exiting anyway' in output:
                 failures.append(f'round {round_number} {stop_signal.name} {name} exit {code}: '
-                                f'{output[-600:]}')
+                                f'{output[-4000:]}')   # a teardown dump: every thread
     return failures, stop_times

@@ -4,6 +4,7 @@ import os
 from pathlib import Path
 import select
 import shutil
+import signal
 import subprocess
 import time
 
@@ -152,6 +153,21 @@ def test_the_estop_key_stops_pulses_at_once(device, tmp_path):
         terminal.type('r', 'e-stop reset: holding 1100.0 us again')
         terminal.type('j')   # -10 us
         wait_for(lambda: device[0].channels[0].target == 4360, 5.0, 'a jog after the reset')
+    finally:
+        assert terminal.close() == 0
+
+
+@pytest.mark.parametrize('signum', [signal.SIGTERM, signal.SIGHUP])
+def test_a_kill_or_a_closed_terminal_stops_pulses_before_the_exit(device, tmp_path, signum):
+    terminal = Terminal('--port', str(device[1]), '--output', str(tmp_path / 'c.yaml'))
+    try:
+        terminal.expect('status: ')
+        terminal.type('K', 'pulse 1100.0 us')
+        wait_for(lambda: device[0].channels[0].target == 4400, 5.0, 'the jog at the mock')
+        terminal.screen = ''
+        terminal.process.send_signal(signum)
+        terminal.expect('flipper_calibrate: pulses off, port closed')
+        assert not any(channel.target for channel in device[0].channels[:4])
     finally:
         assert terminal.close() == 0
 

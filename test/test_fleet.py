@@ -128,7 +128,8 @@ def _flipperctl(*args: str, **kwargs) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
 
 
-@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+# SIGHUP is a dropped SSH session; SIGINT takes the same handler (the service-wait test).
+@pytest.mark.parametrize('signum', [signal.SIGTERM, signal.SIGHUP])
 def test_a_signal_to_flipperctl_swim_cancels_the_goal_parks_and_exits_130(robots, signum):
     one = robots['robot1']
     first = len(one.states)

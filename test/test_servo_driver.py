@@ -161,18 +161,11 @@ def test_clamping_and_nan_rejection(rig):
     rig.graph.assert_healthy()
 
 
-@pytest.mark.parametrize('sim_time', [False, True], ids=['wall', 'use_sim_time_no_clock'])
-def test_watchdog_goes_to_the_safe_pose(rig, sim_time):
-    if sim_time:   # set at run time, with no /clock: the safety timing is on a steady clock
-        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-        from rcl_interfaces.srv import SetParameters
-
-        client = rig.node.create_client(SetParameters, 'servo_driver/set_parameters')
-        wait_for_service(client)
-        sim = Parameter(name='use_sim_time', value=ParameterValue(
-            type=ParameterType.PARAMETER_BOOL, bool_value=True))
-        assert spin_until_future(rig.node, client.call_async(
-            SetParameters.Request(parameters=[sim])), 5.0).results[0].successful
+# With use_sim_time and no /clock the safety timing still runs: it is on a steady clock.
+# (Switching use_sim_time at run time is refused: test_no_parameter_changes_at_run_time.)
+@pytest.mark.parametrize('rig', [((), ()), ((), ('use_sim_time:=true',))], indirect=True,
+                         ids=['wall', 'use_sim_time_no_clock'])
+def test_watchdog_goes_to_the_safe_pose(rig):
     rig.hold(2.0, 2.0, 0.4, lambda: rig.near(left_spread_servo=1.0, left_swing=0.4), 10.0, 'pose')
     spin_until(rig.node, lambda: rig.near(left_spread_servo=0.0, right_spread_servo=0.0,
                                           left_swing=0.0),
@@ -320,20 +313,29 @@ def test_configure_fails_cleanly_on_a_bad_calibration(graph, probe, tmp_path):
             in _logged(graph, 'configure failed'))
 
 
-def test_bad_runtime_parameter_change_is_rejected_with_a_reason(rig):
+def test_no_parameter_changes_at_run_time_safety_ones_included(rig):
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
 
     client = rig.node.create_client(SetParameters, 'servo_driver/set_parameters')
     wait_for_service(client)
-    bad = Parameter(name='command_timeout_s', value=ParameterValue(
-        type=ParameterType.PARAMETER_DOUBLE, double_value=-1.0))
-    read_only = Parameter(name='port', value=ParameterValue(
+
+    def double(name: str, value: float) -> Parameter:
+        return Parameter(name=name, value=ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE, double_value=value))
+    port = Parameter(name='port', value=ParameterValue(
         type=ParameterType.PARAMETER_STRING, string_value='/dev/null'))
-    result = spin_until_future(rig.node, client.call_async(
-        SetParameters.Request(parameters=[bad, read_only])), 5.0).results
-    assert not result[0].successful and result[0].reason
-    assert not result[1].successful and 'read-only' in result[1].reason
+    sim_time = Parameter(name='use_sim_time', value=ParameterValue(
+        type=ParameterType.PARAMETER_BOOL, bool_value=True))
+    before = rig.driver_node.core.config
+    # One request each: rclpy answers a request's parameters one by one.
+    for parameter in (double('command_timeout_s', 10.0), double('estop_lock_timeout_s', 60.0),
+                      double('command_timeout_s', -1.0), port, sim_time):
+        [result] = spin_until_future(rig.node, client.call_async(
+            SetParameters.Request(parameters=[parameter])), 5.0).results
+        expected = 'fixed at start' if parameter.name == 'use_sim_time' else 'read-only'
+        assert not result.successful and expected in result.reason, (parameter.name, result)
+    assert rig.driver_node.core.config == before
 
 
 def test_lifecycle_deactivate_parks_then_stops_pulses_and_cleanup_unconfigures(rig):

@@ -293,6 +293,23 @@ def test_bad_parameter_change_is_rejected(swimmer):
     assert not result.successful and 'unknown preset' in result.reason
 
 
+@pytest.mark.parametrize('node', ['gait_phase', 'estimator'])
+def test_use_sim_time_cannot_be_switched_at_run_time(swimmer, node):
+    # With no /clock every node-clock timer would stop: the gait, then the whole set.
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    client = swimmer.node.create_client(SetParameters, f'{node}/set_parameters')
+    wait_for_service(client)
+    sim_time = Parameter(name='use_sim_time', value=ParameterValue(
+        type=ParameterType.PARAMETER_BOOL, bool_value=True))
+    [result] = spin_until_future(swimmer.node, client.call_async(
+        SetParameters.Request(parameters=[sim_time])), 5.0).results
+    assert not result.successful and 'fixed at start' in result.reason
+    count = len(swimmer.states)
+    spin_until(swimmer.node, lambda: len(swimmer.states) > count + 3, 5.0, 'gait_state on time')
+
+
 def _ctl(*args: str):
     """Flipperctl through main(argv), in this process; its executable: the tests below."""
     from flipper_control.tools.flipperctl import main

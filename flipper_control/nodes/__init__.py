@@ -11,6 +11,8 @@ import signal
 import sys
 import threading
 
+from flipper_control.stop_signals import STOP_SIGNALS
+
 STOP_REQUESTED = threading.Event()
 # The node executables (= their module names here); tools keep Python's own Ctrl-C.
 NODE_CLASSES = {'mock_hardware': 'MockHardware', 'servo_driver': 'ServoDriver',
@@ -41,5 +43,5 @@ def _started_as_node() -> bool:
 
 
 if _started_as_node() and threading.current_thread() is threading.main_thread():
-    for _number in (signal.SIGINT, signal.SIGTERM):
+    for _number in STOP_SIGNALS:
         signal.signal(_number, lambda *_: STOP_REQUESTED.set())

@@ -12,7 +12,12 @@ import threading
 import time
 from typing import TypeVar
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import (
@@ -29,6 +34,7 @@ from flipper_control.dds import configure_dds
 from flipper_control.hardware.pty_port import mock_link_path
 from flipper_control.namespace import frame_id, robot_name
 from flipper_control.nodes import STOP_REQUESTED
+from flipper_control.stop_signals import STOP_SIGNALS
 from flipper_control.yaml_file import yaml_problem
 
 T = TypeVar('T')
@@ -66,6 +72,19 @@ def robot_frame(node: Node, frame: str) -> str:
 ESTOP_STATE_TOPIC = 'estop_state'
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def refuse_sim_time_change(parameters) -> SetParametersResult:
+    """Refuse use_sim_time at run time on the robot side; set it at start (--ros-args).
+
+    Switched on with no /clock, every node-clock timer stops: the gait stopped commanding,
+    bringup stopped the set, the recorder stamped messages at time 0.
+    """
+    if any(p.name == 'use_sim_time' for p in parameters):
+        return SetParametersResult(successful=False, reason=(
+            'use_sim_time is fixed at start on the robot side: restart the node with '
+            '-p use_sim_time:=true'))
+    return SetParametersResult(successful=True)
 
 
 def qos_for(publishers, depth: int) -> QoSProfile:
@@ -191,11 +210,11 @@ def die_with_supervisor() -> None:
 
 
 def _install_stop_signals(stop: threading.Event) -> int:
-    """SIGINT/SIGTERM set stop; return a pipe's read end the C-level handler writes at once."""
+    """Make each stop signal set stop; return a pipe's read end the C handler writes at once."""
     read_end, write_end = os.pipe()
     os.set_blocking(write_end, False)
     signal.set_wakeup_fd(write_end)
-    for number in (signal.SIGINT, signal.SIGTERM):
+    for number in STOP_SIGNALS:
         signal.signal(number, lambda *_: stop.set())
     return read_end
 
@@ -329,7 +348,7 @@ def _finish(node: Node | None) -> None:
     """Park servos, close files, ... on any exit; then destroy the node and the context."""
     # A second Ctrl-C must not cut the park short (pulses would stay on): the finish is
     # bounded (park_s <= 5 s), the teardown after it by TEARDOWN_BOUND_S.
-    for number in (signal.SIGINT, signal.SIGTERM):
+    for number in STOP_SIGNALS:
         signal.signal(number, signal.SIG_IGN)
     _own_finish(node)
     cancel_overdue = _exit_when_overdue(TEARDOWN_BOUND_S,

@@ -21,6 +21,7 @@ from flipper_control.nodes.common import (
     describe,
     polled_node,
     read_parameters,
+    refuse_sim_time_change,
     robot_frame,
     run_node,
     take_all,
@@ -45,6 +46,7 @@ class EstimatorParameters:
 class Estimator(Node):
     def __init__(self, node_name: str = 'estimator', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
+        self.add_on_set_parameters_callback(refuse_sim_time_change)
         self.declare_parameter('geometry_file', '', describe(
             'model geometry YAML (drag form included); empty = config/flipper_geometry.yaml',
             True))

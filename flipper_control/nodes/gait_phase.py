@@ -36,6 +36,7 @@ from flipper_control.nodes.common import (
     ESTOP_STATE_TOPIC,
     LATCHED_QOS,
     read_parameters,
+    refuse_sim_time_change,
     robot_frame,
     run_node,
 )
@@ -78,6 +79,7 @@ class GaitParameters:
 class GaitPhase(Node):
     def __init__(self, node_name: str = 'gait_phase', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
+        self.add_on_set_parameters_callback(refuse_sim_time_change)
         config = config_dir()
         self.declare_parameter('rate', 50.0, describe('flipper/command rate (Hz)', True,
                                                       float_range=(1.0, 500.0)))

@@ -18,6 +18,7 @@ from flipper_control.nodes.common import (
     polled_node,
     qos_for,
     read_parameters,
+    refuse_sim_time_change,
     run_node,
     take_all,
 )
@@ -43,6 +44,7 @@ class RecorderParameters:
 class Recorder(Node):
     def __init__(self, node_name: str = 'recorder', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
+        self.add_on_set_parameters_callback(refuse_sim_time_change)
         self.declare_parameter('topics', [''], describe(
             'topics to record; [""] (the default) records every topic discovered', True))
         self.declare_parameter('output', '', describe(

@@ -5,14 +5,13 @@ thread); this file wires ROS to them. Callbacks only hand data to the core and w
 I/O thread, so no callback waits for the device.
 """
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 import sys
 import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
-from rcl_interfaces.msg import SetParametersResult
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, State, TransitionCallbackReturn
@@ -41,6 +40,7 @@ from flipper_control.nodes.common import (
     LATCHED_QOS,
     port_or_mock_link,
     read_parameters,
+    refuse_sim_time_change,
     robot_frame,
     run_node,
 )
@@ -55,9 +55,6 @@ IO_STOP_MARGIN_S = 0.5
 DIAGNOSTICS_PERIOD_S = 0.5
 KNOWN_PHASES = frozenset(value for name, value in vars(FlipperCommand).items()
                          if name.startswith('PHASE_'))
-RUNTIME_FLOATS = ('command_timeout_s', 'estop_lock_timeout_s')
-
-
 @dataclass(frozen=True)
 class DriverParameters:
     """The node's parameters as declared (names and meanings in the descriptors)."""
@@ -87,7 +84,9 @@ class ServoDriver(LifecycleNode):
         self.params = read_parameters(self, DriverParameters)
         self.base_frame = robot_frame(self, BASE_FRAME)
         self.port = port_or_mock_link(self, self.params.port)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        # Every parameter is read-only (the safety ones too: not changeable over the network)
+        # and use_sim_time is fixed at start.
+        self.add_on_set_parameters_callback(refuse_sim_time_change)
         self.core: DriverCore | None = None
         self.io: DriverIO | None = None
         self.lock = threading.Lock()
@@ -124,7 +123,8 @@ class ServoDriver(LifecycleNode):
             'one Set Multiple Targets frame (Mini Maestro); false: Set Target per channel '
             '(Micro Maestro 6)', True))
         declare('command_timeout_s', 0.25, describe(
-            'no command for this long while active -> safe pose', float_range=(0.02, 10.0)))
+            'no command for this long while active -> safe pose', True,
+            float_range=(0.02, 10.0)))
         declare('feedback_rate', 20.0, describe(
             'joint_states rate (Hz): Get Position of every joint in one exchange', True,
             float_range=(0.1, 200.0)))
@@ -137,7 +137,7 @@ class ServoDriver(LifecycleNode):
             'it, so say it here; 0 = not set', True, float_range=(0.0, 60.0)))
         declare('estop_lock_timeout_s', 0.5, describe(
             'silence on estop_lock beyond this, once a publisher was seen, engages the e-stop',
-            float_range=(0.05, 60.0)))
+            True, float_range=(0.05, 60.0)))
         declare('command_max_age_s', 1.0, describe(
             'a flipper/command stamped further than this from the driver clock is rejected '
             '(unstamped commands are accepted)', True, float_range=(0.01, 3600.0)))
@@ -169,19 +169,6 @@ class ServoDriver(LifecycleNode):
                 return
         self._autostart_timer = self.create_timer(AUTOSTART_RETRY_S, self._autostart_once,
                                                   clock=self.steady)
-
-    def _on_set_parameters(self, parameters) -> SetParametersResult:
-        for parameter in parameters:
-            if parameter.name in RUNTIME_FLOATS and not (
-                    isinstance(parameter.value, float) and parameter.value > 0):
-                return SetParametersResult(successful=False,
-                                           reason=f'{parameter.name} must be a float > 0 s')
-        changed = {p.name: p.value for p in parameters if p.name in RUNTIME_FLOATS}
-        self.params = replace(self.params, **changed)
-        if self.core is not None:
-            with self.lock:
-                self.core.config = replace(self.core.config, **changed)
-        return SetParametersResult(successful=True)
 
     def _config(self) -> DriverConfig:
         device = self.params.device_number

@@ -10,6 +10,8 @@ import signal
 import sys
 import threading
 
+from flipper_control.stop_signals import STOP_SIGNALS
+
 EARLY_SIGNALS: list[int] = []
 EXIT_INTERRUPTED = 130   # 128 + SIGINT, as shells report a Ctrl-C
 
@@ -20,5 +22,5 @@ def _started_as_flipperctl() -> bool:
 
 
 if _started_as_flipperctl() and threading.current_thread() is threading.main_thread():
-    for _number in (signal.SIGINT, signal.SIGTERM):
+    for _number in STOP_SIGNALS:
         signal.signal(_number, lambda number, _frame: EARLY_SIGNALS.append(number))

@@ -35,6 +35,7 @@ from flipper_control.nodes.common import (
     ConfigurationError,
     SUPERVISOR_PID_ENV,
 )
+from flipper_control.stop_signals import STOP_SIGNALS
 from flipper_control.tools.liveness import DEFAULT_STALL_TIMEOUT_S, HEARTBEATS, LivenessWatch
 from flipper_control.yaml_file import config_dir
 
@@ -299,8 +300,8 @@ def _run(args: argparse.Namespace, run_dir: Path, supervisor: Supervisor) -> int
     def request_stop(signum, frame) -> None:
         stop['requested'] = True
 
-    signal.signal(signal.SIGINT, request_stop)
-    signal.signal(signal.SIGTERM, request_stop)
+    for number in STOP_SIGNALS:
+        signal.signal(number, request_stop)
     if not args.hardware:   # the driver opens the mock's pty at configure: wait for it
         supervisor.start(('mock_hardware',))
         if not _wait_for_path(Path(args.link), START_TIMEOUT_S, supervisor, stop):

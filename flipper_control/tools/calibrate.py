@@ -17,6 +17,7 @@ import os
 from pathlib import Path
 import select
 import shutil
+import signal
 import sys
 import termios
 import threading
@@ -39,6 +40,7 @@ from flipper_control.hardware.errors import CalibrationError, MaestroError
 from flipper_control.hardware.serial_link import SerialLink
 from flipper_control.model.geometry import load_geometry
 from flipper_control.model.kinematics import spread_angle
+from flipper_control.stop_signals import STOP_SIGNALS
 from flipper_control.yaml_file import config_dir
 
 JOG_SPEED = 20            # Maestro units, (0.25 us)/(10 ms): 500 us/s, a slow, safe jog
@@ -361,6 +363,10 @@ def check(rig: Rig, calibration: Calibration, steps: int, hold_s: float) -> list
     return report
 
 
+def _interrupt(signum: int, _frame) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='flipper_calibrate', description=__doc__.split(
         '\n')[0])
@@ -380,6 +386,8 @@ def main(argv: list[str] | None = None) -> int:
     except (CalibrationError, MaestroError) as error:
         print(f'flipper_calibrate: error: {error}', file=sys.stderr)
         return 2
+    for number in STOP_SIGNALS:   # a kill or a closed terminal stops pulses as Ctrl-C does
+        signal.signal(number, _interrupt)
     try:
         if args.check:
             print('\n'.join(check(rig, calibration, args.check_steps, args.check_hold_s)))

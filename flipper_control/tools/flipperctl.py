@@ -18,6 +18,7 @@ from std_srvs.srv import Trigger
 from flipper_control.dds import configure_dds
 from flipper_control.namespace import driver_status, NamespaceError, robot_namespace
 from flipper_control.phases import phase_name
+from flipper_control.stop_signals import STOP_SIGNALS
 from flipper_control.tools import EARLY_SIGNALS, EXIT_INTERRUPTED
 from flipper_interfaces_msgs.action import Swim
 from flipper_interfaces_msgs.msg import FlipperEstimate, GaitParams, GaitState
@@ -352,7 +353,7 @@ def main(argv: list[str] | None = None) -> int:
     configure_dds()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     ctl = Ctl(args.timeout, namespace)
-    for signum in (signal.SIGINT, signal.SIGTERM):
+    for signum in STOP_SIGNALS:
         signal.signal(signum, ctl.on_signal)
     try:
         return args.run(ctl, args)
