@@ -37,7 +37,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as folder:
         for round_number in range(args.rounds):
             stop_signal = STOP_SIGNALS[round_number % len(STOP_SIGNALS)]
-            failed, times = stop_round(watch, Path(folder), round_number, stop_signal)
+            failed, times = stop_round(watch, Path(folder), round_number, [stop_signal])
             failures += failed
             stop_times += times
     node.destroy_node()

@@ -3,6 +3,7 @@
 Shared by test_supervision (one round per signal) and bench/stop_rounds.py (many rounds).
 """
 
+from collections.abc import Sequence
 from pathlib import Path
 import signal
 import time
@@ -49,8 +50,11 @@ def start_robot_side(folder: Path, round_number: int) -> dict[str, NodeProcess]:
 
 
 def stop_round(watch: TrafficWatch, folder: Path, round_number: int,
-               stop_signal: signal.Signals) -> tuple[list[str], list[float]]:
-    """One round: start, wait for traffic, signal every node; return failures, stop times."""
+               signals: Sequence[signal.Signals]) -> tuple[list[str], list[float]]:
+    """One round: start, wait for traffic, signal every node; return failures, stop times.
+
+    The nodes, in start order, get the signals in turn (one signal: all get it).
+    """
     started = time.time()
     nodes = start_robot_side(folder, round_number)
     failures, stop_times = [], []
@@ -58,13 +62,14 @@ def stop_round(watch: TrafficWatch, folder: Path, round_number: int,
         watch.wait_for_traffic_after(started)
     finally:
         signalled = time.monotonic()
-        for node in nodes.values():
-            node.process.send_signal(stop_signal)
+        sent = {name: signals[i % len(signals)] for i, name in enumerate(nodes)}
+        for name, node in nodes.items():
+            node.process.send_signal(sent[name])
         for name, node in nodes.items():
             code = node.stop(timeout=10.0, signal_first=False)
             stop_times.append(time.monotonic() - signalled)
             output = node.output()
             if code != 0 or 'Traceback' in output or 'exiting anyway' in output:
-                failures.append(f'round {round_number} {stop_signal.name} {name} exit {code}: '
+                failures.append(f'round {round_number} {sent[name].name} {name} exit {code}: '
                                 f'{output[-4000:]}')   # a teardown dump: every thread
     return failures, stop_times

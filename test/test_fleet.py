@@ -11,7 +11,14 @@ import subprocess
 
 from diagnostic_msgs.msg import DiagnosticArray
 import pytest
-from ros_helpers import NodeProcess, run_main, spin_until, spin_until_future, wait_for_service
+from ros_helpers import (
+    NodeProcess,
+    run_main,
+    spin_until,
+    spin_until_future,
+    wait_for_output,
+    wait_for_service,
+)
 from std_srvs.srv import Trigger
 from swimmer import Swimmer
 
@@ -189,3 +196,21 @@ def test_a_signal_while_flipperctl_waits_for_a_service_exits_130(fleet, module_r
             process.wait()
     assert process.returncode == 130, (out, err)
     assert err.strip() == 'flipperctl: interrupted by SIGINT'
+
+
+def test_a_deadman_too_slow_for_the_drivers_lock_timeout_is_refused(robots):
+    from flipper_control.tools.flipperctl import main
+
+    result = run_main(main, '--namespace', 'robot1', 'deadman', '--rate', '1.5')
+    assert result.returncode == 2
+    assert result.stderr.strip() == ('flipperctl: error: --rate 1.5 sends every 0.67 s, but the '
+                                     'driver e-stops after 0.5 s of silence: use --rate 4 or '
+                                     'more')
+
+
+def test_a_deadman_that_finds_no_driver_says_so(fleet):
+    with NodeProcess([shutil.which('flipperctl'), '--namespace', 'robot9', 'deadman']) as deadman:
+        wait_for_output(deadman, 'flipperctl: warning: no servo_driver answered under /robot9 '
+                        'within 2 s (another --namespace or ROS_DOMAIN_ID?)', 20.0)
+        deadman.process.send_signal(signal.SIGINT)
+        assert deadman.process.wait(10.0) == 130

@@ -177,11 +177,9 @@ def test_sigkill_of_bringup_stops_every_node_and_the_driver_parks(ros_node, tmp_
     assert all(abs(powered[-1][name]) < 0.02 for name in powered[-1]), f'not parked: {powered[-1]}'
 
 
-def test_every_node_exits_0_on_sigterm_and_on_sighup_while_messages_flow(ros_node, tmp_path):
-    # One round per signal (SIGHUP: the terminal closed; SIGINT: test_bringup_sigint, whose
-    # bringup sends it to every node); bench/stop_rounds.py repeats them (docs/benchmarks.md).
-    watch = TrafficWatch(ros_node)
-    failures = []
-    for round_number, stop_signal in enumerate((signal.SIGTERM, signal.SIGHUP)):
-        failures += stop_round(watch, tmp_path, round_number, stop_signal)[0]
+def test_every_node_exits_0_on_sigterm_or_sighup_while_messages_flow(ros_node, tmp_path):
+    # One round, the nodes taking SIGTERM and SIGHUP (a closed terminal) in turn; SIGINT:
+    # test_bringup_sigint (bringup sends it to every node). bench/stop_rounds.py gives every
+    # node each signal, 20 rounds (docs/benchmarks.md).
+    failures, _ = stop_round(TrafficWatch(ros_node), tmp_path, 0, (signal.SIGTERM, signal.SIGHUP))
     assert not failures, '\n'.join(failures)

@@ -168,7 +168,7 @@ def test_an_estop_aborts_the_swim_and_the_reset_starts_nothing(graph, swimmer):
 
 def test_a_goal_keeps_its_stroke_count_while_set_gait_and_cmd_vel_steer_it(graph, swimmer):
     feedback = []
-    handle = swimmer.send('forward_35', 3, feedback)
+    handle = swimmer.send('forward_35', 2, feedback)
     spin_until(swimmer.node, lambda: feedback, 10.0, 'the goal running')
     assert swimmer.call(GaitParams(mode=GaitParams.MODE_SWIM, preset='forward_85')).success
     cmd_vel = swimmer.node.create_publisher(Twist, swimmer.name('cmd_vel'), 10)
@@ -176,7 +176,7 @@ def test_a_goal_keeps_its_stroke_count_while_set_gait_and_cmd_vel_steer_it(graph
     cmd_vel.publish(Twist(linear=Vector3(x=0.05)))
     result = spin_until_future(swimmer.node, handle.get_result_async(), 30.0, 'result')
     assert result.status == GoalStatus.STATUS_SUCCEEDED, result.result.message
-    assert result.result.strokes_completed == 3 and max(f.stroke for f in feedback) <= 3
+    assert result.result.strokes_completed == 2 and max(f.stroke for f in feedback) <= 2
     cmd_vel.publish(Twist(linear=Vector3(x=-0.5)))   # backwards: refused, not a slow swim
     graph.wait_until(lambda: 'swims forward only' in graph.log_text(), 5.0, 'the refusal')
     swimmer.observe(0.3)

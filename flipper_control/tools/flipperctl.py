@@ -8,6 +8,7 @@ import time
 
 from action_msgs.msg import GoalStatus
 from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.srv import GetParameters
 import rclpy
 from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
@@ -275,6 +276,18 @@ def _print_estimate(estimate: FlipperEstimate) -> None:
 
 
 DEADMAN_RATE_HZ = 10.0   # well inside the driver's estop_lock_timeout_s (0.5 s by default)
+DEADMAN_FIND_S = 2.0     # how long to look for the robot's servo_driver before warning
+
+
+def _lock_timeout(ctl: Ctl) -> float | None:
+    """Return the robot's servo_driver estop_lock_timeout_s (s), or None if none answers."""
+    client = ctl.node.create_client(GetParameters, 'servo_driver/get_parameters')
+    if not ctl.spin_until(client.service_is_ready, DEADMAN_FIND_S):
+        return None
+    future = client.call_async(GetParameters.Request(names=['estop_lock_timeout_s']))
+    if not ctl.spin_until(future.done, DEADMAN_FIND_S) or not future.result().values:
+        return None
+    return future.result().values[0].double_value
 DEADMAN_STOP_REPEATS = 3   # a final "stop" sent a few times: one lost sample must not matter
 
 
@@ -286,6 +299,17 @@ def _deadman(ctl: Ctl, args) -> int:
     """
     publisher = ctl.node.create_publisher(Bool, 'estop_lock', 10)
     period = 1.0 / args.rate
+    timeout = _lock_timeout(ctl)
+    if timeout is None:
+        print(f'flipperctl: warning: no servo_driver answered under '
+              f'{ctl.node.get_namespace()} within {DEADMAN_FIND_S:g} s (another --namespace or '
+              'ROS_DOMAIN_ID?): this deadman protects nothing until one does',
+              file=sys.stderr, flush=True)
+    elif period > timeout / 2:   # one lost message must not e-stop the robot
+        print(f'flipperctl: error: --rate {args.rate:g} sends every {period:.2g} s, but the '
+              f'driver e-stops after {timeout:g} s of silence: use --rate '
+              f'{math.ceil(2 / timeout):g} or more', file=sys.stderr)
+        return 2
     print(f'deadman: estop_lock released at {args.rate:g} Hz on '
           f'{ctl.node.resolve_topic_name("estop_lock")}; Ctrl-C engages the e-stop', flush=True)
     try:
