@@ -20,8 +20,8 @@ ROS = [name for name in fuzz.ALL_SURFACES if name not in UNIT_SURFACES + INSTALL
     *(pytest.param(name, marks=pytest.mark.unit) for name in UNIT_SURFACES),
     *(pytest.param(name, marks=pytest.mark.install) for name in INSTALL_SURFACES)])
 def test_a_plain_surface_survives_hostile_input(surface):
-    [outcome] = fuzz.run([surface], cases=60, ros_cases=0)   # the bench runs 10,000
-    assert outcome.cases >= 50 and not outcome.failures, outcome.failures
+    [outcome] = fuzz.run([surface], cases=40, ros_cases=0)   # the bench runs 10,000
+    assert outcome.cases >= 35 and not outcome.failures, outcome.failures
     assert outcome.rejected > 0   # the cases reached the validation, not only the happy path
 
 

@@ -153,9 +153,10 @@ def test_an_estop_aborts_the_swim_and_the_reset_starts_nothing(graph, swimmer):
         assert not response.success and 'e-stop engaged' in response.message
         start = _trigger(swimmer, 'flipper/start')
         assert not start.success and 'e-stop engaged' in start.message
-        swimmer.node.create_publisher(Twist, swimmer.name('cmd_vel'), 10).publish(
-            Twist(linear=Vector3(x=0.1)))
-        graph.wait_until(lambda: 'cmd_vel rejected (' in graph.log_text(), 5.0, 'the refusal')
+        cmd_vel = swimmer.node.create_publisher(Twist, swimmer.name('cmd_vel'), 10)
+        # Published until refused: the warning is throttled per call site (2 s).
+        graph.wait_until(lambda: cmd_vel.publish(Twist(linear=Vector3(x=0.1))) or
+                         'cmd_vel rejected (' in graph.log_text(), 5.0, 'the refusal')
     finally:
         assert _trigger(swimmer, 'reset_estop').success
     spin_until(swimmer.node, lambda: swimmer.diagnostics.get('estop') == 'False', 5.0, 'reset')
@@ -177,8 +178,8 @@ def test_a_goal_keeps_its_stroke_count_while_set_gait_and_cmd_vel_steer_it(graph
     result = spin_until_future(swimmer.node, handle.get_result_async(), 30.0, 'result')
     assert result.status == GoalStatus.STATUS_SUCCEEDED, result.result.message
     assert result.result.strokes_completed == 2 and max(f.stroke for f in feedback) <= 2
-    cmd_vel.publish(Twist(linear=Vector3(x=-0.5)))   # backwards: refused, not a slow swim
-    graph.wait_until(lambda: 'swims forward only' in graph.log_text(), 5.0, 'the refusal')
+    graph.wait_until(lambda: cmd_vel.publish(Twist(linear=Vector3(x=-0.5))) or   # backwards
+                     'swims forward only' in graph.log_text(), 5.0, 'the refusal')
     swimmer.observe(0.3)
     assert swimmer.states[-1].phase == 0
 
