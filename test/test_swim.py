@@ -160,8 +160,13 @@ def test_an_estop_aborts_the_swim_and_the_reset_starts_nothing(graph, swimmer):
     finally:
         assert _trigger(swimmer, 'reset_estop').success
     spin_until(swimmer.node, lambda: swimmer.diagnostics.get('estop') == 'False', 5.0, 'reset')
+    # The stick still held after the reset (and any queued message) does not restart motion.
+    graph.wait_until(lambda: cmd_vel.publish(Twist(linear=Vector3(x=0.1))) or
+                     'send a zero twist before moving again' in graph.log_text(), 5.0,
+                     'the neutral-first refusal')
     swimmer.observe(1.0)   # more than a stroke of forward_35 would need to begin
     assert {s.phase for s in swimmer.states[-10:]} == {0} and swimmer.states[-1].stroke == stroke
+    cmd_vel.publish(Twist())   # the stick released: cmd_vel moves the robot again (later tests)
     again = swimmer.send('forward_85', 1)   # a new goal moves it again
     result = spin_until_future(swimmer.node, again.get_result_async(), 20.0, 'the new goal')
     assert result.status == GoalStatus.STATUS_SUCCEEDED and result.result.strokes_completed == 1

@@ -104,6 +104,9 @@ class GaitPhase(Node):
         self.active_goal = None
         self.estopped = False   # servo_driver's latch (estop_state): no motion until reset
         self.estops = 0         # e-stops heard: a goal running across one is aborted
+        # After an e-stop cmd_vel needs a zero twist before it moves the robot again: a held
+        # stick (or a queued message) must not restart motion after the reset.
+        self.cmd_vel_armed = True
         self.rejected_inputs = 0   # cmd_vel / water_current that made no valid gait
         self._wakeup = Future()
         # The stroke model takes ~0.1 s: never on the control timer's thread of work.
@@ -239,6 +242,14 @@ class GaitPhase(Node):
                                    f'{message.linear.x:g} m/s, but the robot swims forward only '
                                    '(a zero twist stops)', throttle_duration_sec=2.0)
             return
+        if abs(values[0]) < TWIST_DEADBAND and abs(values[1]) < TWIST_DEADBAND:
+            self.cmd_vel_armed = True
+        elif not self.cmd_vel_armed and not self.estopped:
+            self.rejected_inputs += 1
+            self.get_logger().warn(f'cmd_vel rejected ({self.rejected_inputs} so far): after an '
+                                   'e-stop, send a zero twist before moving again',
+                                   throttle_duration_sec=2.0)
+            return
         if not self._twist_map.done():
             self.get_logger().warn('cmd_vel ignored: the model tables are still being built',
                                    throttle_duration_sec=2.0)
@@ -266,6 +277,7 @@ class GaitPhase(Node):
         self.estopped = message.data
         if self.estopped:
             self.estops += 1
+            self.cmd_vel_armed = False
             self.machine.halt()
             if not self._wakeup.done():   # the Swim goal aborts
                 self._wakeup.set_result(True)
