@@ -258,41 +258,39 @@ def test_configure_fails_cleanly_on_a_missing_port(graph, probe, tmp_path):
     graph.assert_healthy()   # the driver stays up, unconfigured
 
 
-def test_a_driver_built_again_in_the_same_process_still_logs(graph, probe, tmp_path):
-    # A stopped driver that lingers until garbage collection kept its /rosout registration;
-    # collected after the next one of its name was built, it took that one's logging away.
+@pytest.fixture
+def no_gc():
+    """Garbage collection off for one test: what a node leaves to it shows."""
     import gc
 
     gc.disable()
-    try:
-        first = graph.start('servo_driver', '-p', f'port:={tmp_path / "first"}',
-                            '-p', 'autostart:=true')
-        _logged(graph, f'cannot open serial port {tmp_path / "first"}')
-        graph.stop(first)
-        del first
-        graph.start('servo_driver', '-p', f'port:={tmp_path / "second"}', '-p', 'autostart:=true')
-        gc.collect()
-        _logged(graph, f'cannot open serial port {tmp_path / "second"}')   # retried each 1 s
-    finally:
-        gc.enable()
+    yield gc
+    gc.enable()
+
+
+def test_a_driver_built_again_in_the_same_process_still_logs(graph, probe, tmp_path, no_gc):
+    # A stopped driver that lingers until garbage collection kept its /rosout registration;
+    # collected after the next one of its name was built, it took that one's logging away.
+    first = graph.start('servo_driver', '-p', f'port:={tmp_path / "first"}',
+                        '-p', 'autostart:=true')
+    _logged(graph, f'cannot open serial port {tmp_path / "first"}')
+    graph.stop(first)
+    del first
+    graph.start('servo_driver', '-p', f'port:={tmp_path / "second"}', '-p', 'autostart:=true')
+    no_gc.collect()
+    _logged(graph, f'cannot open serial port {tmp_path / "second"}')   # retried each 1 s
 
 
 @pytest.mark.parametrize('name', ['servo_driver', 'gait_phase'])
-def test_a_stopped_node_leaves_the_graph_without_garbage_collection(graph, probe, name):
+def test_a_stopped_node_leaves_the_graph_without_garbage_collection(graph, probe, name, no_gc):
     # A lifecycle state machine or an action server kept the rcl node until GC ran.
-    import gc
-
-    gc.disable()
-    try:
-        node = graph.start(name, namespace='gone')
-        graph.wait_until(lambda: (name, '/gone') in probe.get_node_names_and_namespaces(),
-                         10.0, f'/gone/{name} in the graph')
-        graph.stop(node)
-        del node
-        graph.wait_until(lambda: (name, '/gone') not in probe.get_node_names_and_namespaces(),
-                         5.0, f'/gone/{name} gone from the graph')
-    finally:
-        gc.enable()
+    node = graph.start(name, namespace='gone')
+    graph.wait_until(lambda: (name, '/gone') in probe.get_node_names_and_namespaces(),
+                     10.0, f'/gone/{name} in the graph')
+    graph.stop(node)
+    del node
+    graph.wait_until(lambda: (name, '/gone') not in probe.get_node_names_and_namespaces(),
+                     5.0, f'/gone/{name} gone from the graph')
 
 
 def test_the_mock_refuses_a_users_file_as_its_link_and_keeps_it(graph, probe, tmp_path):

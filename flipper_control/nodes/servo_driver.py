@@ -321,7 +321,7 @@ class ServoDriver(LifecycleNode):
             response.success, response.message = False, 'not configured: no pulses are sent'
             return response
         self._engage_estop('estop service')
-        self._diagnostics()
+        self._diagnostics()   # at once, not at the next tick
         response.success, response.message = True, 'e-stop latched: pulses off'
         return response
 
@@ -332,8 +332,7 @@ class ServoDriver(LifecycleNode):
             return response
         with self.lock:
             response.success, response.message = self.core.reset_estop(time.monotonic())
-        self._publish_estop_state()
-        self._diagnostics()
+        self._diagnostics()   # publishes estop_state too
         if response.success:
             self.get_logger().info(response.message)
         else:
