@@ -198,6 +198,7 @@ def test_a_signal_while_flipperctl_waits_for_a_service_exits_130(fleet, module_r
     assert err.strip() == 'flipperctl: interrupted by SIGINT'
 
 
+@pytest.mark.timeout(60)   # the refusal comes when the driver answers, however late
 def test_a_deadman_too_slow_for_the_drivers_lock_timeout_is_refused(robots):
     from flipper_control.tools.flipperctl import main
 

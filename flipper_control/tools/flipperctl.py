@@ -279,15 +279,38 @@ DEADMAN_RATE_HZ = 10.0   # well inside the driver's estop_lock_timeout_s (0.5 s 
 DEADMAN_FIND_S = 2.0     # how long to look for the robot's servo_driver before warning
 
 
-def _lock_timeout(ctl: Ctl) -> float | None:
-    """Return the robot's servo_driver estop_lock_timeout_s (s), or None if none answers."""
-    client = ctl.node.create_client(GetParameters, 'servo_driver/get_parameters')
-    if not ctl.spin_until(client.service_is_ready, DEADMAN_FIND_S):
+class _LockTimeoutQuery:
+    """Ask the robot's servo_driver for its estop_lock_timeout_s (s) until it answers.
+
+    Discovery can take seconds on a loaded host or a slow link, and the driver may start
+    after the deadman: the question stays open for as long as the deadman runs.
+    """
+
+    def __init__(self, ctl: Ctl) -> None:
+        self.client = ctl.node.create_client(GetParameters, 'servo_driver/get_parameters')
+        self.future = None
+        self.value: float | None = None
+
+    def poll(self) -> float | None:
+        if self.value is None and self.future is None and self.client.service_is_ready():
+            self.future = self.client.call_async(
+                GetParameters.Request(names=['estop_lock_timeout_s']))
+        elif self.future is not None and self.future.done():
+            values = self.future.result().values if self.future.result() else []
+            self.future = None
+            self.value = values[0].double_value if values else None
+        return self.value
+
+
+def _too_slow(rate_hz: float, lock_timeout: float) -> str | None:
+    """Say why a deadman at rate_hz would e-stop a driver that times out after lock_timeout."""
+    period = 1.0 / rate_hz
+    if period <= lock_timeout / 2:   # one lost message must not e-stop the robot
         return None
-    future = client.call_async(GetParameters.Request(names=['estop_lock_timeout_s']))
-    if not ctl.spin_until(future.done, DEADMAN_FIND_S) or not future.result().values:
-        return None
-    return future.result().values[0].double_value
+    return (f'--rate {rate_hz:g} sends every {period:.2g} s, but the driver e-stops after '
+            f'{lock_timeout:g} s of silence: use --rate {math.ceil(2 / lock_timeout):g} or more')
+
+
 DEADMAN_STOP_REPEATS = 3   # a final "stop" sent a few times: one lost sample must not matter
 
 
@@ -295,27 +318,30 @@ def _deadman(ctl: Ctl, args) -> int:
     """Hold the robot's estop_lock released while running; engage it on a signal.
 
     The driver engages its e-stop when this goes silent (the link drops, the laptop sleeps)
-    or true; it stays engaged until reset-estop, with this running again.
+    or true; it stays engaged until reset-estop, with this running again. A rate too slow
+    for the driver's lock timeout is refused as soon as the driver answers.
     """
     publisher = ctl.node.create_publisher(Bool, 'estop_lock', 10)
-    period = 1.0 / args.rate
-    timeout = _lock_timeout(ctl)
-    if timeout is None:
-        print(f'flipperctl: warning: no servo_driver answered under '
-              f'{ctl.node.get_namespace()} within {DEADMAN_FIND_S:g} s (another --namespace or '
-              'ROS_DOMAIN_ID?): this deadman protects nothing until one does',
-              file=sys.stderr, flush=True)
-    elif period > timeout / 2:   # one lost message must not e-stop the robot
-        print(f'flipperctl: error: --rate {args.rate:g} sends every {period:.2g} s, but the '
-              f'driver e-stops after {timeout:g} s of silence: use --rate '
-              f'{math.ceil(2 / timeout):g} or more', file=sys.stderr)
-        return 2
-    print(f'deadman: estop_lock released at {args.rate:g} Hz on '
-          f'{ctl.node.resolve_topic_name("estop_lock")}; Ctrl-C engages the e-stop', flush=True)
+    query = _LockTimeoutQuery(ctl)
+    started, warned = time.monotonic(), False
     try:
+        ctl.spin_until(lambda: query.poll() is not None, DEADMAN_FIND_S)
+        print(f'deadman: estop_lock released at {args.rate:g} Hz on '
+              f'{ctl.node.resolve_topic_name("estop_lock")}; Ctrl-C engages the e-stop',
+              flush=True)
         while True:
+            timeout = query.poll()
+            if timeout is not None and (reason := _too_slow(args.rate, timeout)):
+                print(f'flipperctl: error: {reason}', file=sys.stderr)
+                return 2
+            if timeout is None and not warned and time.monotonic() - started >= DEADMAN_FIND_S:
+                warned = True
+                print(f'flipperctl: warning: no servo_driver answered under '
+                      f'{ctl.node.get_namespace()} within {DEADMAN_FIND_S:g} s (another '
+                      '--namespace or ROS_DOMAIN_ID?): this deadman protects nothing until '
+                      'one does', file=sys.stderr, flush=True)
             publisher.publish(Bool(data=False))
-            ctl.spin_until(lambda: False, period)
+            ctl.spin_until(lambda: False, 1.0 / args.rate)
     except Interrupted:
         for _ in range(DEADMAN_STOP_REPEATS):
             publisher.publish(Bool(data=True))
