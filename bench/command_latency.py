@@ -110,7 +110,8 @@ class Device:
 
 def start_driver(tree: Path | None, link: Path, feedback_rate: float,
                  realtime: int) -> subprocess.Popen:
-    params = [f'port:={link}', 'autostart:=true', f'feedback_rate:={feedback_rate:.1f}',
+    params = [f'port:={link}', 'autostart:=true', 'require_estop_lock:=false',
+              f'feedback_rate:={feedback_rate:.1f}',
               'command_timeout_s:=1.0']
     env = dict(os.environ)
     if tree is None:

@@ -94,7 +94,8 @@ def test_record_the_mock_swim_and_replay_it_onto_a_fresh_driver(graph, probe, tm
         (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
          dict(zip(m.name, m.position)).get('left_spread_servo', math.nan))), 100)
     graph.start('mock_hardware', '-p', f'link_path:={link}')
-    graph.start('servo_driver', '-p', f'port:={link}', '-p', 'autostart:=true', '-p',
+    graph.start('servo_driver', '-p', f'port:={link}', '-p', 'autostart:=true',
+                '-p', 'require_estop_lock:=false', '-p',
                 'command_timeout_s:=1.0', '-p', 'use_sim_time:=true')   # the bag's /clock
     spin_until(probe, lambda: seen and driver.get('active') == 'True', 30.0,
                'the fresh mock and the driver active')
@@ -311,7 +312,8 @@ def test_a_bag_written_by_rosbags_is_shown_and_replayed_onto_the_mock(graph, pro
     probe.create_subscription(JointState, 'joint_states', lambda m: seen.append(
         (time.monotonic(), dict(zip(m.name, m.position))['left_spread_servo'])), 100)
     graph.start('mock_hardware', '-p', f'link_path:={link}')
-    graph.start('servo_driver', '-p', f'port:={link}', '-p', 'autostart:=true', '-p',
+    graph.start('servo_driver', '-p', f'port:={link}', '-p', 'autostart:=true',
+                '-p', 'require_estop_lock:=false', '-p',
                 'use_sim_time:=true')
     spin_until(probe, lambda: seen, 30.0, 'the driver feedback')
     replay = _replay(graph, '-p', f'bag:={bag}')

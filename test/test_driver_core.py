@@ -1,5 +1,6 @@
 """The driver core's safety rules and conversions, without processes or sleeping."""
 
+from dataclasses import replace
 import math
 
 from driver_helpers import CALIBRATION, CONFIG, safe_targets
@@ -177,10 +178,13 @@ class DriverMachine(RuleBasedStateMachine):
     the device's own frame parser, so the invariants are about the bytes on the wire.
     """
 
-    @initialize()
-    def start(self) -> None:
+    @initialize(require_lock=st.booleans())
+    def start(self, require_lock: bool) -> None:
         self.now = 0.0
-        self.core = active_core()
+        self.core = DriverCore(CALIBRATION, replace(CONFIG, require_estop_lock=require_lock))
+        self.core.connected_at(self.now)
+        assert (self.core.activate() != '') == require_lock
+        self.require_lock = require_lock
         self.device_target: tuple[int, ...] | None = None
         self.estop_since_reset = False
         self.lock_live = False
@@ -233,6 +237,12 @@ class DriverMachine(RuleBasedStateMachine):
             self.estop_since_reset = True
         self._deliver()
 
+    @precondition(lambda self: not self.core.active)
+    @rule()
+    def activate(self) -> None:
+        refused = self.core.activate() != ''
+        assert refused == (self.require_lock and not self.lock_live)
+
     @rule()
     def reset(self) -> None:
         allowed = not (self.lock_live and (self.core._lock_true or self.now - self.core._lock_seen
@@ -254,6 +264,11 @@ class DriverMachine(RuleBasedStateMachine):
     def reconnect(self) -> None:
         self.core.connected_at(self.now)
         self._deliver()
+
+    @invariant()
+    def no_pulse_before_a_required_lock_is_heard(self) -> None:
+        if self.require_lock and not self.lock_live:
+            assert not self.core.active and self.device_target in (None, PULSES_OFF)
 
     @invariant()
     def no_pulse_after_an_estop_until_reset(self) -> None:

@@ -104,8 +104,9 @@ def rig(graph, probe, tmp_path, request):
                                 *_params(mock_params, tmp_path))
     rig.driver_node = graph.start('servo_driver', '--params-file', str(PARAMS),
                                   '-p', f'port:={link}', '-p', 'autostart:=true',
+                                  '-p', 'require_estop_lock:=false',
                                   '-p', f'park_s:={PARK_S}', *_params(driver_params, tmp_path))
-    if 'autostart:=false' not in driver_params:   # in-process: the driver's own state
+    if not {'autostart:=false', 'require_estop_lock:=true'} & set(driver_params):
         graph.wait_until(lambda: getattr(rig.driver_node.core, 'active', False), 25.0,
                          'the driver active')   # core: None until configured
     spin_until(probe, lambda: 'active' in rig.diagnostics, 10.0, 'driver diagnostics')
@@ -124,6 +125,7 @@ def process_rig(ros_node, tmp_path, request):
     wait_for_path(link, 20.0)
     driver = NodeProcess([executable('servo_driver'), '--ros-args', '--params-file', str(PARAMS),
                           '-p', f'port:={link}', '-p', 'autostart:=true',
+                          '-p', 'require_estop_lock:=false',
                           *_params(driver_params, tmp_path)])
     rig = Rig(ros_node)
     rig.link, rig.mock_process, rig.driver_process = link, mock, driver
@@ -366,6 +368,20 @@ def test_estop_lock_silence_engages_the_latch(rig):
     rig.hold(1.0, 1.0, 0.0, lambda: math.isnan(rig.mock.get('left_spread_servo', 0.0)), 5.0,
              'silence on estop_lock did not engage the e-stop')
     spin_until(rig.node, lambda: rig.diagnostics.get('estop') == 'True', 3.0, 'estop in diag')
+
+
+@pytest.mark.parametrize('rig', [((), ('require_estop_lock:=true',))], indirect=True)
+def test_with_require_estop_lock_no_pulse_until_the_deadman_is_heard(rig):
+    from std_msgs.msg import Bool
+
+    spin_until(rig.node, lambda: 'waiting for an estop_lock' in rig.diagnostics.get(
+        'message', ''), 5.0, 'the driver saying it waits for the lock')
+    rig.fresh_mock(10, lambda: rig.command(1.0, 1.0))
+    assert math.isnan(rig.mock['left_spread_servo']), 'a pulse before the lock was heard'
+    assert rig.diagnostics.get('active') == 'False'
+    lock = rig.node.create_publisher(Bool, 'estop_lock', 10)
+    rig.hold(1.0, 1.0, 0.0, lambda: lock.publish(Bool(data=False)) or rig.near(
+        left_spread_servo=0.5), 10.0, 'no motion once the lock was heard')
 
 
 SLOW_SPREAD = 20  # Maestro speed units: 20 x 0.25 us per 10 ms = 500 us/s

@@ -8,6 +8,7 @@ is tested without processes or sleeping.
 Safety rules (docs/hardware.md):
 - no pulse after an e-stop until reset_estop succeeds; reset is refused while a seen
   estop_lock publisher is true or silent beyond estop_lock_timeout_s;
+- with require_estop_lock, no activation (so no pulse) before an estop_lock is heard;
 - once commanded, silence beyond command_timeout_s puts the safe pose out at the next step;
 - after a reconnect the device gets the setup frames, then the target the rules allow now.
 """
@@ -75,6 +76,7 @@ class DriverConfig:
     device: int | None = None       # Pololu protocol device number; None = compact
     crc: bool = False
     multiple_targets: bool = True
+    require_estop_lock: bool = False   # refuse activation until an estop_lock is heard
 
 
 @dataclass
@@ -163,12 +165,22 @@ class DriverCore:
         self.connected = False
         self._written = None
 
+    @property
+    def waiting_for_lock(self) -> bool:
+        """True while require_estop_lock holds activation back: no estop_lock heard yet."""
+        return self.config.require_estop_lock and self._lock_seen is None
+
     # Lifecycle events.
-    def activate(self) -> None:
+    def activate(self) -> str:
+        """Start taking commands; return why not ('' once active)."""
+        if self.waiting_for_lock:
+            return ('require_estop_lock is true and no estop_lock has been heard: start '
+                    '`flipperctl deadman` for this robot')
         self.active = True
         self.tripped = False
         self._last_command = None   # the watchdog arms at the first command
         self._off_at = None
+        return ''
 
     def park(self, now: float) -> float:
         """Deactivate: safe pose now, pulses off park_s later; return that time."""
@@ -332,6 +344,8 @@ class DriverCore:
             return Health.WARN, 'command timeout: safe pose'
         if self.maestro_errors:
             return Health.WARN, 'Maestro error register set'
+        if not self.active and self.waiting_for_lock:
+            return Health.WARN, 'inactive: waiting for an estop_lock (flipperctl deadman)'
         return Health.OK, self.state.value
 
     # Conversions.

@@ -74,6 +74,7 @@ class DriverParameters:
     park_s: float
     realtime_priority: int
     autostart: bool
+    require_estop_lock: bool
 
 
 class ServoDriver(LifecycleNode):
@@ -102,6 +103,8 @@ class ServoDriver(LifecycleNode):
         self._estop_published: bool | None = None
         self._publish_estop_state()
         self.configure_failure = ''
+        self.activate_refusal = ''
+        self._activate_on_lock = False
         # Twice a second: bringup takes diagnostics as the driver's heartbeat (1 s to stall).
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._diagnostics, clock=self.steady)
         self._apply_realtime(self.params.realtime_priority)
@@ -147,6 +150,9 @@ class ServoDriver(LifecycleNode):
         declare('realtime_priority', 0, describe(
             'SCHED_FIFO priority of the driver process (DDS, executor and I/O threads); needs '
             'root or CAP_SYS_NICE; 0 = off', True, int_range=(0, 99)))
+        declare('require_estop_lock', self.get_parameter('port').value != '', describe(
+            'refuse activation, so pulses, until an estop_lock (flipperctl deadman) is heard; '
+            "default true with a real port, false on the mock (port '')", True))
         declare('autostart', False, describe(
             'configure and activate at start, retrying configure every second until it works',
             True))
@@ -162,11 +168,25 @@ class ServoDriver(LifecycleNode):
             self.get_logger().info(f'SCHED_FIFO priority {priority} on every driver thread')
 
     def _autostart_once(self) -> None:
-        """Configure and activate; on failure stay unconfigured and retry (port may appear)."""
+        """Configure and activate; on failure stay unconfigured and retry (port may appear).
+
+        An activation held back by require_estop_lock is retried when the lock is heard.
+        """
         self.destroy_timer(self._autostart_timer)
         if self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
-            if self.trigger_activate() == TransitionCallbackReturn.SUCCESS:
-                return
+            self._activate_or_retry()
+            return
+        self._retry_autostart()
+
+    def _activate_or_retry(self) -> None:
+        if self.trigger_activate() == TransitionCallbackReturn.SUCCESS:
+            return
+        if self.activate_refusal:
+            self._activate_on_lock = True
+        else:   # the device did not answer: on_error closed the port
+            self._retry_autostart()
+
+    def _retry_autostart(self) -> None:
         self._autostart_timer = self.create_timer(AUTOSTART_RETRY_S, self._autostart_once,
                                                   clock=self.steady)
 
@@ -177,7 +197,8 @@ class ServoDriver(LifecycleNode):
             estop_lock_timeout_s=self.params.estop_lock_timeout_s, park_s=self.params.park_s,
             command_max_age_s=self.params.command_max_age_s,
             device=None if device < 0 else device, crc=self.params.crc,
-            multiple_targets=self.params.multiple_targets)
+            multiple_targets=self.params.multiple_targets,
+            require_estop_lock=self.params.require_estop_lock)
 
     # Lifecycle transitions (ros2_control's hardware pattern).
     def on_configure(self, state: State) -> TransitionCallbackReturn:
@@ -219,7 +240,12 @@ class ServoDriver(LifecycleNode):
                                     f'not answer within {FIRST_REPLY_TIMEOUT_S:g} s')
             return TransitionCallbackReturn.ERROR
         with self.lock:
-            self.core.activate()
+            refusal = self.core.activate()
+        if refusal:
+            self.activate_refusal = refusal
+            self.get_logger().error(f'activate refused: {refusal}')
+            return TransitionCallbackReturn.FAILURE
+        self.activate_refusal = ''
         self.get_logger().info('active: accepting flipper/command')
         self._diagnostics()   # a state change is on /diagnostics at once, not at the next tick
         return TransitionCallbackReturn.SUCCESS
@@ -349,6 +375,10 @@ class ServoDriver(LifecycleNode):
             self._publish_estop_state()
             self.get_logger().error('E-STOP engaged (estop_lock true): no pulses until '
                                     'reset_estop')
+        elif self._activate_on_lock:   # autostart held back by require_estop_lock
+            self._activate_on_lock = False
+            self.get_logger().info('estop_lock heard: activating')
+            self._activate_or_retry()
 
     def _publish_estop_state(self) -> None:
         """Publish the latch on estop_state when it changed (from any thread)."""

@@ -68,13 +68,15 @@ def node_command(name: str, namespace: str, params_file: Path | None, *params: s
 def children(args: argparse.Namespace, run_dir: Path) -> list[Child]:
     params, namespace = Path(args.params_file), args.namespace
     port = args.hardware or args.link
+    deadman = bool(args.hardware) if args.deadman is None else args.deadman
     result = []
     if not args.hardware:
         result.append(Child('mock_hardware', node_command('mock_hardware', namespace, params,
                                                           f'link_path:={args.link}')))
     result += [
         Child('servo_driver', node_command('servo_driver', namespace, params, f'port:={port}',
-                                           'autostart:=true')),
+                                           'autostart:=true',
+                                           f'require_estop_lock:={str(deadman).lower()}')),
         Child('gait_phase', node_command('gait_phase', namespace, params)),
         Child('estimator', node_command('estimator', namespace, params)),
     ]
@@ -244,6 +246,9 @@ def _parser() -> argparse.ArgumentParser:
                         'any free port, printed once it serves)')
     parser.add_argument('--no-foxglove', dest='foxglove', action='store_false',
                         help='do not start the Foxglove live view (foxglove_server)')
+    parser.add_argument('--deadman', action=argparse.BooleanOptionalAction,
+                        help='the driver activates only once it hears `flipperctl deadman` '
+                        '(require_estop_lock; default: on with --hardware, off on the mock)')
     parser.add_argument('--stall-timeout', type=float, default=DEFAULT_STALL_TIMEOUT_S,
                         metavar='S', help='a node silent this long on all its heartbeat '
                         f'topics is stalled: stop the set (default {DEFAULT_STALL_TIMEOUT_S:g})')
