@@ -91,6 +91,17 @@ def test_a_users_file_or_directory_as_the_mock_link_is_refused_and_kept(tmp_path
     assert folder.is_dir()
 
 
+@pytest.mark.parametrize('argv, required', [
+    ([], 'false'), (['--deadman'], 'true'), (['--hardware', '/dev/null'], 'true'),
+    (['--hardware', '/dev/null', '--no-deadman'], 'false')])
+def test_the_driver_waits_for_the_deadman_with_real_hardware_or_when_asked(argv, required,
+                                                                           tmp_path):
+    from flipper_control.tools.bringup import node_set
+
+    driver = next(child for child in node_set(argv, tmp_path) if child.name == 'servo_driver')
+    assert f'require_estop_lock:={required}' in driver.argv
+
+
 @pytest.mark.parametrize('value', ['nan', '0', '-1'])
 def test_a_stall_timeout_that_could_never_fire_is_refused(value):
     result = run_main(bringup_main, '--stall-timeout', value)
