@@ -157,6 +157,72 @@ def test_the_estop_key_stops_pulses_at_once(device, tmp_path):
         assert terminal.close() == 0
 
 
+def test_a_failed_save_keeps_the_marks_and_saves_to_another_path(device, tmp_path):
+    folder, other = tmp_path / 'usb-stick', tmp_path / 'other.yaml'
+    folder.mkdir()
+    terminal = Terminal('--port', str(device[1]), '--output', str(folder / 'c.yaml'))
+    try:
+        terminal.expect('status: ')
+        terminal.type('c', 'marked 1000.0 us')
+        terminal.type('wwwwwwwwwwKKKKKKKKKK', 'pulse 2000.0 us')
+        terminal.type('o', 'marked 2000.0 us')
+        folder.rmdir()   # the stick was pulled
+        terminal.type('s', 'the marks are kept: s retries, a saves to another path')
+        assert 'not saved: cannot write' in terminal.screen
+        terminal.send('a', 'Enter: ')
+        terminal.send(f'{other}\r', f'saved {other}')
+    finally:
+        assert terminal.close() == 0
+    left = load_calibration(other).joints['left_spread_servo']
+    assert (left.pulse_min_us, left.pulse_max_us) == (1000.0, 2000.0)
+
+
+@pytest.mark.parametrize('args, error', [
+    (['--output', '{tmp}'], '{tmp} is a directory: name a file'),
+    (['--output', '{tmp}/no/such.yaml'], 'folder {tmp}/no does not exist'),
+    (['--baud', '-1'], 'argument --baud: -1 is outside 9600..200000 baud'),
+    (['--check', '--check-steps', '0'], 'argument --check-steps: 0 is outside 2..1000'),
+], ids=['output_a_folder', 'output_folder_missing', 'baud', 'check_steps'])
+def test_bad_arguments_are_one_line_and_exit_2_before_any_pulse(tmp_path, args, error):
+    from ros_helpers import run_main
+
+    from flipper_control.tools.calibrate import main
+
+    result = run_main(main, '--port', str(tmp_path / 'none'),
+                      *(arg.format(tmp=tmp_path) for arg in args))
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines()[-1] == 'flipper_calibrate: error: ' + error.format(
+        tmp=tmp_path)
+
+
+def test_a_closed_stdin_is_one_line_and_exit_2(tmp_path):
+    result = subprocess.run([shutil.which('flipper_calibrate'), '--port', str(tmp_path / 'x')],
+                            stdin=subprocess.DEVNULL, capture_output=True, text=True,
+                            timeout=30, preexec_fn=lambda: os.close(0))
+    assert result.returncode == 2
+    assert result.stderr.strip() == ('flipper_calibrate: error: stdin is closed: the session '
+                                     'reads keys from a terminal (--check needs none)')
+
+
+def test_an_invalid_calibration_is_not_written_over_the_old_file(tmp_path):
+    from dataclasses import replace
+
+    from flipper_control.hardware.calibration import Calibration
+    from flipper_control.hardware.errors import CalibrationError
+    from flipper_control.tools.calibrate import write_calibration
+
+    path = tmp_path / 'calibration.yaml'
+    shutil.copy(ROOT / 'config' / 'calibration.yaml', path)
+    before = path.read_text()
+    good = load_calibration(path)
+    bad = Calibration({**good.joints, 'left_swing': replace(good.joints['left_swing'],
+                                                            pulse_min_us=-5.0)})
+    with pytest.raises(CalibrationError):
+        write_calibration(path, bad)
+    assert path.read_text() == before and sorted(p.name for p in tmp_path.iterdir()) == [
+        'calibration.yaml']
+
+
 @pytest.mark.parametrize('signum', [signal.SIGTERM, signal.SIGHUP])
 def test_a_kill_or_a_closed_terminal_stops_pulses_before_the_exit(device, tmp_path, signum):
     terminal = Terminal('--port', str(device[1]), '--output', str(tmp_path / 'c.yaml'))

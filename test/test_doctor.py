@@ -83,3 +83,18 @@ def test_a_bad_calibration_fails_with_the_field(device, tmp_path):
     assert result.returncode == 1
     assert (f"FAIL calibration: {calibration}: joints: 'left_spread_servo' is a required"
             in result.stdout)
+
+
+@pytest.mark.parametrize('args, error', [
+    (['--timeout', '-1'], 'argument --timeout: -1 is outside 0.001..60 s'),
+    (['--timeout', 'nan'], 'argument --timeout: nan is outside 0.001..60 s'),
+    (['--baud', '-5'], 'argument --baud: -5 is outside 9600..200000 baud'),
+], ids=['negative_timeout', 'nan_timeout', 'negative_baud'])
+def test_bad_arguments_are_one_line_and_exit_2(args, error):
+    from ros_helpers import run_main
+
+    from flipper_control.tools.doctor import main
+
+    result = run_main(main, *args)
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines()[-1] == f'flipper_doctor: error: {error}'

@@ -10,6 +10,7 @@ from flipper_control.hardware.errors import MaestroTimeout, SerialLinkError
 
 # What a vanished or broken port raises: OS errors, pyserial's, and termios' own (tcflush).
 PORT_ERRORS = (OSError, serial.SerialException, termios.error)
+BAUD_RANGE = (9600, 200000)   # what the Maestro's UART takes; its USB port ignores the rate
 
 
 class SerialLink:

@@ -31,7 +31,7 @@ from flipper_control.hardware.errors import CalibrationError, MaestroError
 from flipper_control.hardware.protocol import error_names
 from flipper_control.hardware.pty_port import MOCK_LINK
 from flipper_control.hardware.realtime import make_process_realtime
-from flipper_control.hardware.serial_link import SerialLink
+from flipper_control.hardware.serial_link import BAUD_RANGE, SerialLink
 from flipper_control.namespace import DRIVER_STATUS_SUFFIX
 from flipper_control.nodes.common import (
     declare_executor,
@@ -116,7 +116,7 @@ class ServoDriver(LifecycleNode):
         declare = self.declare_parameter
         declare('port', '', describe("serial device; '' = the mock's link for this namespace "
                                      f'({MOCK_LINK}[_<robot>])', True))
-        declare('baud', 115200, describe('baud rate', True, int_range=(9600, 200000)))
+        declare('baud', 115200, describe('baud rate', True, int_range=BAUD_RANGE))
         declare('calibration_file', str(config_dir() / 'calibration.yaml'),
                 describe('calibration YAML', True))
         declare('device_number', -1, describe(

@@ -19,6 +19,7 @@ import select
 import shutil
 import signal
 import sys
+import tempfile
 import termios
 import threading
 import time
@@ -41,6 +42,7 @@ from flipper_control.hardware.serial_link import SerialLink
 from flipper_control.model.geometry import load_geometry
 from flipper_control.model.kinematics import spread_angle
 from flipper_control.stop_signals import STOP_SIGNALS
+from flipper_control.tools.arguments import baud_rate, number_in
 from flipper_control.yaml_file import config_dir
 
 JOG_SPEED = 20            # Maestro units, (0.25 us)/(10 ms): 500 us/s, a slow, safe jog
@@ -51,7 +53,8 @@ PULSE_LIMITS_US = (500.0, 2500.0)   # the calibration schema's bounds
 RESEND_S = 0.1            # hold the target under the driver's command watchdog
 RESIDUAL_WARN_DEG = 5.0
 KEYS = ('keys: 1-4 joint  j/k -/+10 us  J/K -/+100 us  w widen window  c mark closed|neutral  '
-        'o mark open|end  m measure (deg)  d direction  f fit  s save  space E-STOP  '
+        'o mark open|end  m measure (deg)  d direction  f fit  s save  a save as  '
+        'space E-STOP  '
         'r reset e-stop  q quit')
 
 
@@ -122,18 +125,44 @@ def joint_from_marks(joint: JointCalibration, marks: Marks, geometry) -> tuple[
                    direction=1 if per_rad > 0 else -1), 'from the neutral and end marks'
 
 
+def output_problem(path: Path) -> str | None:
+    """Say why a calibration could not be written at path, before any jogging starts."""
+    if path.is_dir():
+        return f'{path} is a directory: name a file'
+    if not path.parent.is_dir():
+        return f'folder {path.parent} does not exist'
+    try:   # what the save will do: a new file in that folder
+        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=f'.{path.name}.'):
+            pass
+    except OSError as error:
+        return f'cannot write in {path.parent}: {error.strerror}'
+    return None
+
+
 def write_calibration(path: Path, calibration: Calibration) -> Path | None:
-    """Write and validate by loading it back; keep the old file as <name>.bak."""
-    backup = path.with_name(path.name + '.bak') if path.exists() else None
-    if backup:
-        shutil.copy2(path, backup)
+    """Write, validate by loading it back, then replace path; keep the old file as .bak.
+
+    The file is written beside path and renamed over it only once valid, so a full disk or
+    a bad value leaves the old file as it was. Raises CalibrationError on any failure.
+    """
     document = {'joints': {name: {key: getattr(joint, key) for key in (
         'channel', 'pulse_min_us', 'pulse_max_us', 'angle_min_rad', 'angle_max_rad',
         'neutral_rad', 'direction', 'speed', 'acceleration', 'max_velocity_rad_s')}
         for name, joint in calibration.joints.items()}}
-    path.write_text('# Written by flipper_calibrate; the previous file is kept as .bak\n'
-                    + yaml.safe_dump(document, sort_keys=False))
-    load_calibration(path)   # raises CalibrationError naming the field if it is not valid
+    text = ('# Written by flipper_calibrate; the previous file is kept as .bak\n'
+            + yaml.safe_dump(document, sort_keys=False))
+    backup = path.with_name(path.name + '.bak') if path.is_file() else None
+    draft = path.with_name(f'.{path.name}.draft')
+    try:
+        draft.write_text(text)
+        load_calibration(draft)   # raises CalibrationError naming the field if not valid
+        if backup:
+            shutil.copy2(path, backup)
+        os.replace(draft, path)
+    except OSError as error:
+        raise CalibrationError(f'cannot write {path}: {error.strerror or error}') from None
+    finally:
+        draft.unlink(missing_ok=True)
     return backup
 
 
@@ -273,7 +302,20 @@ class Session:
                                            self.geometry)[1]
         elif key == 's':
             self._save()
+        elif key == 'a':
+            self._save_as()
         return None
+
+    def _save_as(self) -> None:
+        self.screen.write('\r\nsave to (path), Enter: ')
+        self.screen.flush()
+        path = Path(self.keys.line(self.screen)).expanduser()
+        problem = output_problem(path)
+        if problem:
+            self.status = f'not saved: {problem}'
+            return
+        self.output = path
+        self._save()
 
     def _measure(self, name: str) -> None:
         what = 'spread measured on the flipper' if 'spread' in name else 'swing end angle'
@@ -299,7 +341,8 @@ class Session:
         try:
             backup = write_calibration(self.output, Calibration(joints))
         except CalibrationError as error:
-            self.status = f'not saved: {error}'
+            self.status = (f'not saved: {error}; the marks are kept: s retries, a saves to '
+                           'another path')
             return
         self.status = (f'saved {self.output}' + (f' (old file: {backup})' if backup else '')
                        + '; ' + '; '.join(notes))
@@ -371,15 +414,24 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='flipper_calibrate', description=__doc__.split(
         '\n')[0])
     parser.add_argument('--port', required=True, help='the Maestro command port')
-    parser.add_argument('--baud', type=int, default=115200)
+    parser.add_argument('--baud', type=baud_rate, default=115200)
     parser.add_argument('--calibration', default=str(config_dir() / 'calibration.yaml'),
                         help='the calibration to start from (and --check)')
     parser.add_argument('--output', help='where to write (default: --calibration; the old '
                         'file is kept as .bak)')
     parser.add_argument('--check', action='store_true', help='sweep and report, no editing')
-    parser.add_argument('--check-steps', type=int, default=11)
-    parser.add_argument('--check-hold-s', type=float, default=0.5)
+    parser.add_argument('--check-steps', type=number_in(2, 1000, kind=int), default=11,
+                        help='points from one end of each joint to the other')
+    parser.add_argument('--check-hold-s', type=number_in(0.01, 60.0, 's'), default=0.5,
+                        help='how long each point is held before it is read')
     args = parser.parse_args(argv)
+    output = Path(args.output or args.calibration)
+    problem = None if args.check else (
+        'stdin is closed: the session reads keys from a terminal (--check needs none)'
+        if sys.stdin is None or sys.stdin.closed else output_problem(output))
+    if problem:
+        print(f'flipper_calibrate: error: {problem}', file=sys.stderr)
+        return 2
     try:
         calibration = load_calibration(args.calibration)
         rig = Rig(args.port, args.baud, calibration)
@@ -393,8 +445,7 @@ def main(argv: list[str] | None = None) -> int:
             print('\n'.join(check(rig, calibration, args.check_steps, args.check_hold_s)))
             return 0
         with Keys(sys.stdin) as keys:
-            Session(rig, calibration, Path(args.output or args.calibration), load_geometry(),
-                    keys, sys.stdout).run()
+            Session(rig, calibration, output, load_geometry(), keys, sys.stdout).run()
     except (KeyboardInterrupt, EOFError):
         pass
     finally:

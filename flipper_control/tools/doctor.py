@@ -27,6 +27,7 @@ from flipper_control.hardware.protocol import (
     REPLY_LENGTH,
 )
 from flipper_control.hardware.serial_link import SerialLink
+from flipper_control.tools.arguments import baud_rate, number_in
 from flipper_control.yaml_file import config_dir
 
 # The Maestro's two USB serial ports: interface 00 takes commands, 02 is the TTL port.
@@ -168,9 +169,10 @@ def run_checks(port: str | None, baud: int, calibration_file: str,
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='flipper_doctor', description=__doc__.split('\n')[0])
     parser.add_argument('--port', help='the Maestro command port (default: found by id)')
-    parser.add_argument('--baud', type=int, default=115200)
+    parser.add_argument('--baud', type=baud_rate, default=115200)
     parser.add_argument('--calibration', default=str(config_dir() / 'calibration.yaml'))
-    parser.add_argument('--timeout', type=float, default=0.5, help='reply timeout (s)')
+    parser.add_argument('--timeout', type=number_in(0.001, 60.0, 's'), default=0.5,
+                        help='reply timeout (s)')
     args = parser.parse_args(argv)
     checks = run_checks(args.port, args.baud, args.calibration, args.timeout)
     for check in checks:

@@ -21,6 +21,7 @@ from flipper_control.namespace import driver_status, NamespaceError, robot_names
 from flipper_control.phases import phase_name
 from flipper_control.stop_signals import STOP_SIGNALS
 from flipper_control.tools import EARLY_SIGNALS, EXIT_INTERRUPTED
+from flipper_control.tools.arguments import number_in
 from flipper_interfaces_msgs.action import Swim
 from flipper_interfaces_msgs.msg import FlipperEstimate, GaitParams, GaitState
 from flipper_interfaces_msgs.srv import SetGait
@@ -123,6 +124,7 @@ def _set_gait(ctl: Ctl, args) -> int:
 
 
 UINT32_MAX = 2**32 - 1   # Swim.Goal.strokes
+RATE_HZ = number_in(1.0, 1000.0, 'Hz')   # deadman --rate
 
 
 def _stroke_count(text: str) -> int:
@@ -134,16 +136,6 @@ def _stroke_count(text: str) -> int:
     if not 0 <= count <= UINT32_MAX:
         raise argparse.ArgumentTypeError(f'{count} is outside 0..{UINT32_MAX}')
     return count
-
-
-def _positive_rate(text: str) -> float:
-    try:
-        rate = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-    if not (math.isfinite(rate) and 1.0 <= rate <= 1000.0):
-        raise argparse.ArgumentTypeError(f'{rate:g} is outside 1..1000 Hz')
-    return rate
 
 
 def _prove_reply_path(ctl: Ctl, action: str) -> None:
@@ -371,7 +363,8 @@ def _gait_flags(parser: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='flipperctl', description=__doc__)
-    parser.add_argument('--timeout', type=float, default=5.0, help='seconds to wait for nodes')
+    parser.add_argument('--timeout', type=number_in(0.1, 3600.0, 's'), default=5.0,
+                        help='seconds to wait for nodes')
     parser.add_argument('--namespace', default='', metavar='NAME',
                         help="the robot's namespace (bringup --namespace NAME); default: none")
     sub = parser.add_subparsers(dest='command', required=True)
@@ -387,7 +380,7 @@ def build_parser() -> argparse.ArgumentParser:
         run=_status)
     deadman = sub.add_parser('deadman', help='keep estop_lock released until Ctrl-C (which '
                              'engages the e-stop); the robot stops when this goes silent')
-    deadman.add_argument('--rate', type=_positive_rate, default=DEADMAN_RATE_HZ,
+    deadman.add_argument('--rate', type=RATE_HZ, default=DEADMAN_RATE_HZ,
                          help=f'messages per second (default {DEADMAN_RATE_HZ:g})')
     deadman.set_defaults(run=_deadman)
     return parser
