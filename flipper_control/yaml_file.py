@@ -17,6 +17,32 @@ from jsonschema.exceptions import best_match
 import yaml
 
 SCHEMA_DIR = Path(__file__).parent / 'schemas'
+# No config file of ours comes near this; nine nested levels of nine aliases (a "billion
+# laughs") do, and walking them in the loaders ran for minutes before gait_phase died.
+MAX_YAML_VALUES = 100_000
+
+
+class YamlAliasBomb(yaml.YAMLError):
+    """A document whose aliases expand past MAX_YAML_VALUES values."""
+
+    problem = f'its aliases expand to over {MAX_YAML_VALUES:,} values (refused)'
+    problem_mark = None
+
+
+def safe_load(text: str) -> object:
+    """yaml.safe_load, refusing a document that expands past MAX_YAML_VALUES values."""
+    document = yaml.safe_load(text)
+    pending, seen = [document], 0
+    while pending:   # count with aliases expanded, as the loaders will walk it
+        value = pending.pop()
+        seen += 1
+        if seen > MAX_YAML_VALUES:
+            raise YamlAliasBomb(YamlAliasBomb.problem)
+        if isinstance(value, dict):
+            pending.extend(value.values())
+        elif isinstance(value, list):
+            pending.extend(value)
+    return document
 
 
 def package_share() -> Path:
@@ -93,7 +119,7 @@ def read_yaml(path: Path, error_type: type[Exception], what: str,
               schema: str | None = None) -> object:
     """Parse a YAML file (and check it against a schema); errors name the file."""
     try:
-        document = yaml.safe_load(path.read_text())
+        document = safe_load(path.read_text())
     except OSError as error:
         raise error_type(f'{path}: cannot read {what}: {error.strerror}') from error
     except yaml.YAMLError as error:

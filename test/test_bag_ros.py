@@ -187,6 +187,22 @@ def test_replay_of_a_missing_or_corrupt_bag_is_one_line(tmp_path):
         assert message in result.stderr and result.stderr.count('\n') == 1
 
 
+@pytest.mark.parametrize('params, code, said', [
+    (["topics:=['/nope']"], 2, "matches topics ['/nope']; it holds /flipper/estimate"),
+    (['loop:=true', 'start_offset_s:=1000.0'], 0, 'loop: a pass played nothing'),
+], ids=['no_matching_topic', 'loop_past_the_end'])
+def test_a_replay_with_nothing_to_play_says_so_and_ends(tmp_path, params, code, said):
+    import subprocess
+
+    from bag_helpers import estimate_bag
+    bag = estimate_bag(tmp_path / 'bag', 10)
+    result = subprocess.run([executable('replay'), '--ros-args', '-p', f'bag:={bag}', '-p',
+                             'delay_s:=0.0', *(arg for p in params for arg in ('-p', p))],
+                            capture_output=True, text=True, timeout=30)
+    assert result.returncode == code and said in result.stderr, result.stderr
+    assert 'Traceback' not in result.stderr
+
+
 def test_replay_of_a_damaged_bag_plays_the_rest_says_what_was_lost_and_ends(tmp_path):
     import subprocess
 

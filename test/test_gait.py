@@ -173,6 +173,26 @@ def test_bad_preset_file_names_file_preset_and_field(tmp_path):
         load_presets(path)
 
 
+def test_a_yaml_alias_bomb_is_refused_at_once_and_anchors_still_work(tmp_path):
+    import time
+
+    levels = ['a0: &a0 [x, x, x, x, x, x, x, x, x]'] + [
+        f'a{i}: &a{i} [' + ', '.join([f'*a{i - 1}'] * 9) + ']' for i in range(1, 10)]
+    bomb = tmp_path / 'bomb.yaml'
+    bomb.write_text('\n'.join(levels) + '\npresets: {}\n')
+    started = time.monotonic()
+    with pytest.raises(GaitError, match=f'^{bomb}: not valid YAML: its aliases expand to over '
+                                        '100,000 values'):
+        load_presets(bomb)
+    assert time.monotonic() - started < 2.0
+    anchored = tmp_path / 'anchored.yaml'
+    anchored.write_text('presets:\n  a: &base {left_spread: 1.0, right_spread: 1.0, '
+                        'closed_spread: 0, swing_amplitude: 0.8, push_velocity: 5, '
+                        'recover_velocity: 2, glide_duration: 0.3}\n  b: {<<: *base, '
+                        'left_spread: 0.5}\n')
+    assert load_presets(anchored)['b'].left_spread == 0.5
+
+
 @pytest.mark.parametrize(('value', 'message'), [
     ('null', 'presets.fast.push_velocity: None is not of type'),
     ('fast', "presets.fast.push_velocity: 'fast' is not of type"),

@@ -5,10 +5,11 @@ In this process (the rig, test/inprocess.py); as OS processes where signals are 
 
 import math
 from pathlib import Path
+import shutil
 import signal
 import time
 
-from diagnostic_msgs.msg import DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 import pytest
 from ros_helpers import (
@@ -308,9 +309,18 @@ def test_the_mock_refuses_a_users_file_as_its_link_and_keeps_it(graph, probe, tm
 def test_configure_fails_cleanly_on_a_bad_calibration(graph, probe, tmp_path):
     bad = tmp_path / 'calibration.yaml'
     bad.write_text('joints: {}\n')
-    graph.start('servo_driver', '-p', f'calibration_file:={bad}', '-p', 'autostart:=true')
+    graph.start('servo_driver', '-p', f'calibration_file:={bad}', '-p', 'autostart:=true',
+                '-p', f'port:={tmp_path / "no_such_port"}')
     assert (f"{bad}: joints: 'left_spread_servo' is a required property"
             in _logged(graph, 'configure failed'))
+    diagnostics = DriverDiagnostics(probe)
+    seen = []
+    probe.create_subscription(DiagnosticArray, '/diagnostics', seen.append, 10)
+    spin_until(probe, lambda: len(seen) >= 5, 10.0, '5 diagnostics (2 s, two retry periods)')
+    assert 'cannot configure: ' in diagnostics['message']
+    assert graph.log_text().count('configure failed') == 1, 'retried an unchanged file'
+    shutil.copy(PARAMS.with_name('calibration.yaml'), bad)   # fixed: tried again at once
+    assert 'cannot open serial port' in _logged(graph, 'cannot open serial port')
 
 
 def test_no_parameter_changes_at_run_time_safety_ones_included(rig):

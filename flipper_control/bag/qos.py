@@ -14,6 +14,7 @@ from typing import Any
 import yaml
 
 from flipper_control.bag.errors import BagError
+from flipper_control.yaml_file import safe_load
 
 INFINITE_NS = 9223372036 * 10**9 + 854775807
 POLICY_KEYS = ('history', 'reliability', 'durability', 'liveliness')
@@ -66,7 +67,7 @@ def parse_offered_qos(value: object) -> list[QosDict]:
         return []
     if isinstance(value, str):
         try:
-            value = yaml.safe_load(value)
+            value = safe_load(value)
         except yaml.YAMLError as error:
             raise BagError(f'offered_qos_profiles is not YAML: {error}') from error
     if not isinstance(value, list) or not all(isinstance(v, Mapping) for v in value):

@@ -7,7 +7,7 @@ import yaml
 
 from flipper_control.hardware.errors import CalibrationError
 from flipper_control.model.kinematics import SERVO_TRAVEL_RAD
-from flipper_control.yaml_file import read_yaml
+from flipper_control.yaml_file import read_yaml, safe_load
 
 # Named after what they measure: the spread SERVO's shaft angle (0..pi/2, half the total
 # spread of the fan) and the swing angle; the URDF and joint_states use the same names.
@@ -93,7 +93,7 @@ RENAMED_JOINTS = {'left_spread': 'left_spread_servo', 'right_spread': 'right_spr
 def _rename_hint(path: Path) -> str:
     """Say which old joint keys a file has, so an upgrade error says what to rename."""
     try:
-        joints = (yaml.safe_load(path.read_text()) or {}).get('joints') or {}
+        joints = (safe_load(path.read_text()) or {}).get('joints') or {}
         old = [name for name in RENAMED_JOINTS if name in joints]
     except (OSError, ValueError, yaml.YAMLError, AttributeError):   # ValueError: not UTF-8
         return ''

@@ -35,7 +35,7 @@ from flipper_control.hardware.pty_port import mock_link_path
 from flipper_control.namespace import frame_id, robot_name
 from flipper_control.nodes import STOP_REQUESTED
 from flipper_control.stop_signals import STOP_SIGNALS
-from flipper_control.yaml_file import yaml_problem
+from flipper_control.yaml_file import safe_load, yaml_problem
 
 T = TypeVar('T')
 
@@ -179,7 +179,7 @@ def check_params_files(argv: list[str]) -> None:
     """
     for path in params_files(argv):
         try:
-            content = yaml.safe_load(Path(path).read_text())
+            content = safe_load(Path(path).read_text())
         except OSError as error:
             raise ConfigurationError(f'params file {path}: {error.strerror}') from error
         except yaml.YAMLError as error:

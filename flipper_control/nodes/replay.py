@@ -73,6 +73,10 @@ class Replay(Node):
         self.skipped: dict[str, int] = {}
         self.published = 0
         self.clock_pub = self.create_publisher(Clock, '/clock', 10) if self.params.clock else None
+        if self.topics is not None and not self.topics & set(self.reader.topics()):
+            raise ConfigurationError(
+                f'no topic of {self.params.bag} matches topics {sorted(self.topics)}; it holds '
+                + ', '.join(sorted(self.reader.topics())))
         qos = self.reader.offered_qos()
         for topic, type_name in self.reader.topics().items():
             if self.topics is None or topic in self.topics:
@@ -113,8 +117,13 @@ class Replay(Node):
             rate = self.params.rate
             loop = self.params.loop
             while not self._stop.is_set():
+                before = self.published
                 self._play_once(rate)
                 if not loop:
+                    break
+                if self.published == before:   # an empty pass would loop at 100 % CPU
+                    self.get_logger().warn('loop: a pass played nothing (start_offset_s or '
+                                           'duration_s past the messages?): stopping')
                     break
         except BagError as error:   # damage beyond what the reader can skip: stop, say why
             self.exit_code = 1

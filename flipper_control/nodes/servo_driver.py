@@ -6,6 +6,7 @@ I/O thread, so no callback waits for the device.
 """
 
 from dataclasses import dataclass
+import os
 import sys
 import threading
 import time
@@ -105,6 +106,7 @@ class ServoDriver(LifecycleNode):
         self.configure_failure = ''
         self.activate_refusal = ''
         self._activate_on_lock = False
+        self._failed_calibration: tuple | None = None   # file_stamp at a failed load
         # Twice a second: bringup takes diagnostics as the driver's heartbeat (1 s to stall).
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._diagnostics, clock=self.steady)
         self._apply_realtime(self.params.realtime_priority)
@@ -170,9 +172,15 @@ class ServoDriver(LifecycleNode):
     def _autostart_once(self) -> None:
         """Configure and activate; on failure stay unconfigured and retry (port may appear).
 
-        An activation held back by require_estop_lock is retried when the lock is heard.
+        A calibration that failed to load is tried again only once its file changes (or on
+        a configure request); an activation held back by require_estop_lock, when the lock
+        is heard.
         """
         self.destroy_timer(self._autostart_timer)
+        if (self._failed_calibration is not None
+                and file_stamp(self.params.calibration_file) == self._failed_calibration):
+            self._retry_autostart()
+            return
         if self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
             self._activate_or_retry()
             return
@@ -203,12 +211,19 @@ class ServoDriver(LifecycleNode):
     # Lifecycle transitions (ros2_control's hardware pattern).
     def on_configure(self, state: State) -> TransitionCallbackReturn:
         link = SerialLink(self.port, self.params.baud)
+        calibration_stamp = file_stamp(self.params.calibration_file)
         try:
             calibration = load_calibration(self.params.calibration_file)
+            self._failed_calibration = None
             link.open()
         except (CalibrationError, MaestroError) as error:
+            if isinstance(error, CalibrationError):
+                self._failed_calibration = calibration_stamp
+            if str(error) != self.configure_failure:   # said once, not at every retry
+                self.get_logger().error(f'configure failed: {error}' + (
+                    ' (tried again when the file changes)' if isinstance(
+                        error, CalibrationError) and self.params.autostart else ''))
             self.configure_failure = str(error)
-            self.get_logger().error(f'configure failed: {error}')
             return TransitionCallbackReturn.FAILURE
         self.configure_failure = ''
         self._check_serial_timeout()
@@ -457,6 +472,15 @@ class ServoDriver(LifecycleNode):
             values['command_latency_p99_ms'] = f'{p99:.3f}'
             values['command_latency_max_ms'] = f'{latencies.max():.3f}'
         return values
+
+
+def file_stamp(path: str) -> tuple | None:
+    """Identify a file's version (inode, size, mtime); None if it cannot be read."""
+    try:
+        status = os.stat(path)
+    except OSError:
+        return None
+    return status.st_ino, status.st_size, status.st_mtime_ns
 
 
 def main(args: list[str] | None = None) -> int:
