@@ -133,6 +133,30 @@ def test_a_swim_seen_live_then_cmd_vel_and_estop_from_foxglove(live, probe):
     assert _call(client, '/reset_estop')['value']['success']
 
 
+def test_in_a_burst_of_estop_and_reset_calls_no_estop_is_refused_by_us_or_lost(live):
+    graph, client = live
+    responses, failures = len(client.of('response')), len(client.of('callFailure'))
+    names = ['/estop' if i % 2 == 0 else '/reset_estop' for i in range(203)]
+    for name in names:   # back to back
+        client.send('call', service=name, request={})
+    client.wait_for(lambda: len(client.of('response')) - responses + len(
+        client.of('callFailure')) - failures >= len(names), 60.0, 'an answer to every call')
+    failed = client.of('callFailure')[failures:]
+    # The Foxglove SDK itself refuses a client's 33rd call still in a handler, before our
+    # code runs ("Too many requests"); nothing of ours refuses, drops or times out an e-stop.
+    assert {f['message'] for f in failed if f['service'] == '/estop'} <= {'Too many requests'}
+    assert not [f for f in failed if 'did not answer' in f['message']], 'a request was lost'
+    ours = [f['message'] for f in failed if f['message'] != 'Too many requests']
+    assert all('calls are waiting for ROS answers; try again (an e-stop is never refused)'
+               in message for message in ours), ours[:3]
+    estops = [r for r in client.of('response')[responses:] if r['service'] == '/estop']
+    assert estops and all(r['value']['success'] for r in estops)
+    # Each e-stop we accepted reached the driver: its answer is logged as it arrives.
+    graph.wait_until(lambda: graph.log_text().count('called /estop: e-stop latched') >=
+                     len(estops), 20.0, 'the driver answering every accepted e-stop')
+    assert _call(client, '/reset_estop')['value']['success']
+
+
 def test_a_hostile_client_is_refused_and_counted_and_the_server_keeps_serving(live, probe):
     graph, client = live
     client.send('publish', topic='/flipper/command', schemaName='geometry_msgs/msg/Twist',
@@ -147,6 +171,11 @@ def test_a_hostile_client_is_refused_and_counted_and_the_server_keeps_serving(li
                 definition='string data', value={'data': 'x'})
     client.wait_for(lambda: any('must be geometry_msgs/msg/Twist' in s['message']
                                 for s in client.of('status')), 15.0, 'the wrong type refused')
+    client.send('publish', topic='/' + 'x' * 90_000, schemaName='std_msgs/msg/String',
+                definition='string data', value={'data': 'x'})
+    cut = client.wait_for(lambda: [s['message'] for s in client.of('status')
+                                   if 'characters)' in s['message']], 15.0, 'the cut refusal')
+    assert len(cut[0]) < 400 and cut[0].endswith('characters)'), cut[0][:400]
     graph.wait_until(lambda: 'refused so far)' in graph.log_text(), 10.0,
                      'the refusals in the log')
     graph.assert_healthy()

@@ -72,6 +72,10 @@ def robot_frame(node: Node, frame: str) -> str:
 ESTOP_STATE_TOPIC = 'estop_state'
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# estop and reset_estop, both ends: ROS's default service QoS keeps 10 requests, and a
+# burst of calls beyond that lost e-stop requests in the driver's queue.
+ESTOP_SERVICE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                               durability=DurabilityPolicy.VOLATILE)
 
 
 def refuse_sim_time_change(parameters) -> SetParametersResult:

@@ -29,6 +29,7 @@ from flipper_control.nodes.common import (
     arrival_ns,
     ConfigurationError,
     describe,
+    ESTOP_SERVICE_QOS,
     polled_node,
     qos_for,
     read_parameters,
@@ -58,6 +59,7 @@ CLIENT_TOPIC_TYPES = {'cmd_vel': 'geometry_msgs/msg/Twist',
                       'water_current': 'geometry_msgs/msg/Vector3Stamped'}
 TRIGGER_SERVICES = ('estop', 'reset_estop', 'flipper/start', 'flipper/stop')
 SERVICE_TIMEOUT_S = 5.0
+MAX_WAITING_CALLS = 16   # below the Foxglove SDK's 32 calls in handlers per client
 QUEUE_DEPTH = 10
 
 
@@ -116,6 +118,7 @@ class FoxgloveServer(Node):
                 message_class(CLIENT_TOPIC_TYPES[topic]), topic, QUEUE_DEPTH)
             for topic in params.client_publish_topics}
         self.forwarding: dict = {}
+        self._waiting, self._waiting_lock = 0, threading.Lock()   # calls in _wait_for_answer
         self.topic_types: dict[str, str] = {}
         self.scene_subscriptions: list = []
         self.side = polled_node(self)
@@ -274,23 +277,50 @@ class FoxgloveServer(Node):
         self.get_logger().warn(f'Foxglove client: {reason}', throttle_duration_sec=1.0)
 
     def _offered(self, name: str) -> tuple['OfferedService', object]:
-        client = self.create_client(Trigger, name)
+        """Offer a Trigger service to clients: estop answers at once, the others when ROS does.
+
+        The Foxglove SDK refuses a client's call ("Too many requests") while 32 of its
+        calls are in a handler. An e-stop is sent and answered without waiting, and the
+        other calls are capped at MAX_WAITING_CALLS, so an e-stop always finds a slot.
+        """
+        client = self.create_client(Trigger, name, qos_profile=ESTOP_SERVICE_QOS)
         resolved = self.resolve_service_name(name)
+
+        def answered(future) -> None:
+            if future.result() is not None:
+                self.get_logger().info(f'Foxglove client called {resolved}: '
+                                       f'{future.result().message}')
 
         def call(payload: bytes) -> bytes:
             deserialize_message(payload, Trigger.Request)   # raises on a malformed request
             if not client.service_is_ready():
                 raise RuntimeError(f'{resolved} is not available (is its node running?)')
-            future = client.call_async(Trigger.Request())
-            done = threading.Event()
-            future.add_done_callback(lambda _: done.set())
-            if not done.wait(SERVICE_TIMEOUT_S):
-                client.remove_pending_request(future)
-                raise TimeoutError(f'{resolved} did not answer within {SERVICE_TIMEOUT_S:g} s')
-            self.get_logger().info(f'Foxglove client called {resolved}: '
-                                   f'{future.result().message}')
-            return serialize_message(future.result())
+            if name == 'estop':
+                client.call_async(Trigger.Request()).add_done_callback(answered)
+                return serialize_message(Trigger.Response(success=True, message=(
+                    f'e-stop sent to {resolved}: estop_state shows the latch')))
+            with self._waiting_lock:
+                if self._waiting >= MAX_WAITING_CALLS:
+                    raise RuntimeError(f'{resolved}: {self._waiting} calls are waiting for '
+                                       'ROS answers; try again (an e-stop is never refused)')
+                self._waiting += 1
+            try:
+                return serialize_message(self._wait_for_answer(client, resolved, answered))
+            finally:
+                with self._waiting_lock:
+                    self._waiting -= 1
         return OfferedService(resolved, 'std_srvs/srv/Trigger', call), client
+
+    @staticmethod
+    def _wait_for_answer(client, resolved: str, answered) -> Trigger.Response:
+        future = client.call_async(Trigger.Request())
+        done = threading.Event()
+        future.add_done_callback(lambda _: done.set())
+        if not done.wait(SERVICE_TIMEOUT_S):
+            client.remove_pending_request(future)
+            raise TimeoutError(f'{resolved} did not answer within {SERVICE_TIMEOUT_S:g} s')
+        answered(future)
+        return future.result()
 
     def finish(self) -> None:
         self.view.stop()

@@ -37,6 +37,7 @@ from flipper_control.namespace import DRIVER_STATUS_SUFFIX
 from flipper_control.nodes.common import (
     declare_executor,
     describe,
+    ESTOP_SERVICE_QOS,
     ESTOP_STATE_TOPIC,
     LATCHED_QOS,
     port_or_mock_link,
@@ -97,8 +98,9 @@ class ServoDriver(LifecycleNode):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(FlipperCommand, 'flipper/command', self._on_command, 10)
         self.create_subscription(Bool, 'estop_lock', self._on_estop_lock, 10)
-        self.create_service(Trigger, 'estop', self._on_estop)
-        self.create_service(Trigger, 'reset_estop', self._on_reset_estop)
+        self.create_service(Trigger, 'estop', self._on_estop, qos_profile=ESTOP_SERVICE_QOS)
+        self.create_service(Trigger, 'reset_estop', self._on_reset_estop,
+                            qos_profile=ESTOP_SERVICE_QOS)
         self.estop_state_pub = self.create_publisher(Bool, ESTOP_STATE_TOPIC, LATCHED_QOS)
         self._estop_state_lock = threading.Lock()
         self._estop_published: bool | None = None

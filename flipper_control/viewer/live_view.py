@@ -22,6 +22,7 @@ from flipper_control.bag.definitions import full_definition, service_definitions
 ENCODING = 'cdr'
 SCHEMA_ENCODING = 'ros2msg'
 DEFAULT_PORT = 8765   # Foxglove's own default, as foxglove_bridge's
+MAX_REFUSAL_CHARS = 300
 
 
 class LiveViewError(RuntimeError):
@@ -156,6 +157,9 @@ class LiveView:
 
     # Clients -> ROS.
     def refuse(self, reason: str) -> None:
+        """Tell the client (a status) and the log, with client-given text cut short."""
+        if len(reason) > MAX_REFUSAL_CHARS:   # a 90 KB topic name must not come back whole
+            reason = f'{reason[:MAX_REFUSAL_CHARS]}... (cut: {len(reason)} characters)'
         self.refused += 1
         self.server.publish_status(reason, StatusLevel.Warning)
         self.on_refusal(f'{reason} ({self.refused} refused so far)')

@@ -91,8 +91,12 @@ client.on('serviceCallResponse', (response) => {
   emit({ event: 'response', service: call.service, encoding: response.encoding,
     value: call.reader.readMessage(response.data) });
 });
-client.on('serviceCallFailure', (failure) => emit({
-  event: 'callFailure', callId: failure.callId, message: failure.message }));
+client.on('serviceCallFailure', (failure) => {
+  const call = pendingCalls.get(failure.callId);
+  pendingCalls.delete(failure.callId);
+  emit({ event: 'callFailure', callId: failure.callId, service: call?.service,
+    message: failure.message });
+});
 client.on('status', (status) => emit({ event: 'status', level: status.level, message: status.message }));
 client.on('error', (error) => emit({ event: 'error', message: String(error.message ?? error) }));
 client.on('close', () => { emit({ event: 'closed' }); process.exit(0); });
