@@ -168,7 +168,8 @@ def test_sigkill_of_bringup_stops_every_node_and_the_driver_parks(ros_node, tmp_
     link = tmp_path / 'maestro'
     mock = NodeProcess([executable('mock_hardware'), '--ros-args', '-p', f'link_path:={link}'])
     spin_until(ros_node, link.exists, 20.0, 'the mock pty')
-    process = _bringup(tmp_path, '--foxglove-port', '0', '--hardware', str(link))
+    process = _bringup(tmp_path, '--foxglove-port', '0', '--hardware', str(link),
+                       '--no-deadman')   # the mock as hardware: no deadman in this test
     try:
         swimmer = Swimmer(ros_node).ready()
         assert swimmer.call(HELD).success

@@ -4,10 +4,12 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 import math
 import sys
+import time
 
 from geometry_msgs.msg import Twist, Vector3Stamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
 from std_msgs.msg import Bool
@@ -62,6 +64,11 @@ MIN_PREDICTED_STROKES = 3
 SWIM_RESULT_KEPT_S = 60
 STATE_HISTORY_DEPTH = 130   # 10 s of 10 Hz states and 3 phase changes per second
 ESTOPPED_REFUSAL = 'e-stop engaged: reset_estop, then start or send a goal again'
+# Every action client subscribes to the action's feedback. With none for this long (after
+# DDS drops a dead client: its lease, 3 s in config/fastdds_profile.xml) the running Swim
+# goal's client is gone (SIGKILL, a lost link): the robot parks and the goal aborts.
+SWIM_CLIENT_GONE_S = 1.0
+CLIENT_CHECK_PERIOD_S = 0.25
 
 
 @dataclass(frozen=True)
@@ -133,6 +140,11 @@ class GaitPhase(Node):
         self.create_timer(1.0 / self.params.rate, self._tick)
         self.create_timer(1.0 / self.params.state_rate, self._publish_state)
         self._last_output = None
+        self._swim_feedback = self.resolve_topic_name('flipper/swim') + '/_action/feedback'
+        self._client_missing_since: float | None = None
+        self.goal_client_gone = False
+        self.create_timer(CLIENT_CHECK_PERIOD_S, self._check_goal_client,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def destroy_node(self) -> None:
         """Destroy the Swim action server and the predictor's thread with the node.
@@ -314,6 +326,7 @@ class GaitPhase(Node):
 
     async def _execute_swim(self, goal_handle) -> Swim.Result:
         self.active_goal = goal_handle   # a newer goal preempts this one
+        self.goal_client_gone, self._client_missing_since = False, None
         estops_before = self.estops
         goal = goal_handle.request
         result = Swim.Result()
@@ -342,7 +355,7 @@ class GaitPhase(Node):
                 result.message = f'aborted: e-stop engaged after {done} strokes'
                 goal_handle.abort()
                 return result
-            if goal_handle.is_cancel_requested and not cancelling:
+            if (goal_handle.is_cancel_requested or self.goal_client_gone) and not cancelling:
                 cancelling = True
                 self.machine.request_stop(self.now())
             goal_handle.publish_feedback(Swim.Feedback(
@@ -350,13 +363,35 @@ class GaitPhase(Node):
                 predicted_distance=result.predicted_distance))
             if self.machine.phase == Phase.IDLE:
                 self.active_goal = None
-                if cancelling:
+                if self.goal_client_gone:
+                    self.goal_client_gone = False
+                    result.message = (f'aborted: its client left (no subscriber on the Swim '
+                                      f'feedback for {SWIM_CLIENT_GONE_S:g} s); parked at a '
+                                      'safe point')
+                    goal_handle.abort()
+                elif cancelling:
                     result.message = 'cancelled: parked at a safe point'
                     goal_handle.canceled()
                 else:
                     result.message = f'{done} strokes done'
                     goal_handle.succeed()
                 return result
+
+    def _check_goal_client(self) -> None:
+        """Stop a Swim goal whose client has left the graph (see SWIM_CLIENT_GONE_S)."""
+        if self.active_goal is None or self.goal_client_gone or \
+                self.count_subscribers(self._swim_feedback) > 0:
+            self._client_missing_since = None
+            return
+        now = time.monotonic()
+        if self._client_missing_since is None:
+            self._client_missing_since = now
+        elif now - self._client_missing_since >= SWIM_CLIENT_GONE_S:
+            self.goal_client_gone = True
+            self.get_logger().warn(f"the Swim goal's client left (no feedback subscriber for "
+                                   f'{SWIM_CLIENT_GONE_S:g} s): parking at a safe point')
+            if not self._wakeup.done():
+                self._wakeup.set_result(True)
 
     # Control loop.
     def _tick(self) -> None:
