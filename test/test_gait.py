@@ -3,6 +3,9 @@
 import math
 from pathlib import Path
 
+from hypothesis import settings
+from hypothesis import strategies as st
+from hypothesis.stateful import initialize, invariant, rule, RuleBasedStateMachine
 import numpy as np
 import pytest
 
@@ -85,13 +88,16 @@ def test_stop_in_push_finishes_the_push_then_parks():
     assert (parked.left.spread, parked.left.swing) == (0.0, 0.0)
 
 
-def test_halt_idles_at_once_and_nothing_restarts_until_a_new_gait():
+def test_an_estop_idles_at_once_and_nothing_restarts_until_a_reset_and_a_new_gait():
     machine = GaitMachine()
     machine.set_gait(SWIM, 0.0, strokes=5)
     machine.step(0.05)
     machine.set_gait(SWIM.with_values(push_velocity=3.0), 0.06)   # pending at the next stroke
-    machine.halt()   # the e-stop: in the middle of the push
+    machine.estop()   # in the middle of the push
     assert machine.step(0.07).phase == Phase.IDLE
+    with pytest.raises(GaitError, match='e-stop engaged: reset_estop'):
+        machine.set_gait(SWIM, 1.0)
+    machine.reset_estop()
     assert {machine.step(t).phase for t in np.arange(0.1, 5.0, 0.01)} == {Phase.IDLE}
     assert machine.strokes_target == 0
     machine.set_gait(SWIM, 5.0)
@@ -315,3 +321,55 @@ def test_on_time_steps_keep_the_schedule_and_a_zero_glide_passes_at_once():
     assert Phase.GLIDE not in seen
     output = machine.step(3 * (push + recover) + 0.001)
     assert output.stroke == 4 and output.phase_elapsed == pytest.approx(0.001, abs=1e-9)
+
+
+class GaitEstopMachine(RuleBasedStateMachine):
+    """Random gaits, stops, time, e-stops and resets against ISO 13850's rule.
+
+    No motion after an e-stop until a reset AND a new moving gait, as gait_phase applies
+    estop_state.
+    """
+
+    @initialize()
+    def start(self) -> None:
+        self.machine, self.now, self.may_move = GaitMachine(), 0.0, False
+
+    @rule(mode=st.sampled_from([MODE_SWIM, MODE_HOLD, MODE_STOP]),
+          strokes=st.none() | st.integers(0, 3))
+    def set_gait(self, mode: int, strokes: int | None) -> None:
+        try:
+            self.machine.set_gait(SWIM.with_values(mode=mode), self.now, strokes)
+        except GaitError:
+            assert self.machine.estopped and mode != MODE_STOP
+            return
+        self.may_move = self.may_move or mode != MODE_STOP
+
+    @rule(seconds=st.floats(0.0, 2.0))
+    def run_for(self, seconds: float) -> None:
+        for now in np.arange(self.now, self.now + seconds, 0.01):
+            self.machine.step(float(now))
+            self._check()
+        self.now += seconds
+
+    @rule()
+    def estop(self) -> None:
+        self.machine.estop()
+        self.may_move = False
+
+    @rule()
+    def reset(self) -> None:
+        self.machine.reset_estop()
+
+    @rule()
+    def stop(self) -> None:
+        self.machine.request_stop(self.now)
+
+    @invariant()
+    def _check(self) -> None:
+        if not self.may_move:
+            assert self.machine.phase == Phase.IDLE, 'motion with no gait since the e-stop'
+
+
+GaitEstopMachine.TestCase.settings = settings(max_examples=60, stateful_step_count=30,
+                                              deadline=None)
+test_no_gait_motion_after_an_estop_until_a_reset_and_a_new_gait = GaitEstopMachine.TestCase

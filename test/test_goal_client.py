@@ -1,7 +1,7 @@
 """A Swim goal whose client dies: gait_phase parks the robot and aborts the goal.
 
-Its own module: every test rig's probe that made an ActionClient of flipper/swim is a
-feedback subscriber too, and would keep any goal's client "present".
+Under a namespace of its own: any ActionClient of the same action (a probe's, the session
+node's Swimmer) is a feedback subscriber too, and would keep the goal's client "present".
 """
 
 import shutil
@@ -16,14 +16,15 @@ from flipper_control.phases import Phase
 
 pytestmark = [pytest.mark.system, pytest.mark.timeout(60)]
 
+NAMESPACE = 'goal_client'
 LEASE_S = 3.0   # config/fastdds_profile.xml leaseDuration: a killed client is dropped then
 
 
 def test_a_swim_goal_whose_client_is_killed_parks_and_aborts(graph, probe):
-    gait = graph.start('gait_phase')
-    client = subprocess.Popen([shutil.which('flipperctl'), 'swim', '0', '--preset',
-                               'forward_85'], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              text=True)
+    gait = graph.start('gait_phase', namespace=NAMESPACE)
+    client = subprocess.Popen([shutil.which('flipperctl'), '--namespace', NAMESPACE, 'swim',
+                               '0', '--preset', 'forward_85'], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True)
     try:
         graph.wait_until(lambda: gait.active_goal is not None and gait.machine.phase
                          != Phase.IDLE, 30.0, 'the goal swimming')

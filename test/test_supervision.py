@@ -25,9 +25,9 @@ HELD = GaitParams(mode=GaitParams.MODE_HOLD, left_spread=2.0, right_spread=2.0,
                   swing_amplitude=0.3)
 
 
-def _bringup(tmp_path: Path, *args: str) -> NodeProcess:
-    return NodeProcess([shutil.which('bringup'), '--runs-dir', str(tmp_path), '--no-record',
-                        *args])
+def _bringup(tmp_path: Path, *args: str, record: bool = False) -> NodeProcess:
+    return NodeProcess([shutil.which('bringup'), '--runs-dir', str(tmp_path),
+                        *([] if record else ['--no-record']), *args])
 
 
 def _children(pid: int) -> dict[int, str]:
@@ -143,14 +143,25 @@ def test_a_parameter_of_the_wrong_type_names_node_and_parameter(ros_node, tmp_pa
     assert 'Traceback' not in process.output()
 
 
-def test_a_stalled_node_is_reported_within_a_second_and_the_set_stopped(ros_node, tmp_path):
-    process = _bringup(tmp_path, '--no-foxglove', '--link', str(tmp_path / 'maestro'))
+def test_a_dead_recorder_is_said_and_a_stalled_node_stops_the_set(ros_node, tmp_path):
+    process = _bringup(tmp_path, '--no-foxglove', '--link', str(tmp_path / 'maestro'),
+                       record=True)
     try:
-        Swimmer(ros_node).ready()
+        swimmer = Swimmer(ros_node).ready()
         # bringup may match gait_phase's topics later than this test's node did.
         spin_until(ros_node, lambda: 'bringup: all nodes up' in process.output(), 30.0,
                    'bringup to hear every node')
-        gait = next(pid for pid, line in _children(process.process.pid).items()
+        children = _children(process.process.pid)
+        recorder = next(pid for pid, line in children.items()
+                        if 'flipper_control.nodes.recorder' in line)
+        os.kill(recorder, signal.SIGKILL)   # recording is not worth a swim
+        spin_until(ros_node, lambda: 'bringup: recorder exited with -9' in process.output(),
+                   10.0, 'bringup saying the recorder died')
+        assert 'the robot runs on without it' in process.output()
+        seen = len(swimmer.states)
+        spin_until(ros_node, lambda: len(swimmer.states) > seen + 5, 10.0, 'the set running on')
+        assert process.process.poll() is None
+        gait = next(pid for pid, line in children.items()
                     if 'flipper_control.nodes.gait_phase' in line)
         os.kill(gait, signal.SIGSTOP)   # alive, but not working: what a hung callback looks like
         stalled = time.monotonic()

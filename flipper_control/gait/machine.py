@@ -9,6 +9,7 @@ push with more than MAX_STOP_DELAY_S left is cut short, so a stop always ends wi
 
 from dataclasses import dataclass
 
+from flipper_control.gait.errors import GaitError
 from flipper_control.gait.params import Gait, MODE_HOLD, MODE_STOP
 from flipper_control.phases import Phase, SWIMMING
 
@@ -33,6 +34,7 @@ class GaitOutput:
 
 PARKED = SideCommand(0.0, 0.0, 0.0)
 MAX_STOP_DELAY_S = 1.0
+ESTOPPED_REFUSAL = 'e-stop engaged: reset_estop, then start or send a goal again'
 
 
 class GaitMachine:
@@ -48,17 +50,25 @@ class GaitMachine:
         self._phase_start = 0.0
         self._stop_deadline: float | None = None
         self._changed = True
+        self.estopped = False   # the driver's e-stop latch, as heard on estop_state
 
     @property
     def swimming(self) -> bool:
         return self.phase in SWIMMING
+
+    def check_allowed(self, gait: Gait) -> None:
+        """Raise GaitError for a gait that would move the robot while e-stopped."""
+        if self.estopped and gait.mode != MODE_STOP:
+            raise GaitError(ESTOPPED_REFUSAL)
 
     def set_gait(self, gait: Gait, now: float, strokes: int | None = None) -> None:
         """Apply a validated gait: SWIM starts (or changes at the next stroke), STOP parks.
 
         strokes bounds the swim from now (0 = until stopped); None steers a running swim
         and keeps its bound and count (a Swim goal's count holds whatever steers it).
+        GaitError while e-stopped, for anything but a stop.
         """
+        self.check_allowed(gait)
         if gait.mode == MODE_STOP:
             self.request_stop(now)
             self.gait = gait if not self.swimming else self.gait
@@ -83,16 +93,20 @@ class GaitMachine:
         elif self.swimming and self._stop_deadline is None:
             self._stop_deadline = now + MAX_STOP_DELAY_S
 
-    def halt(self) -> None:
-        """E-stop: IDLE at once, forgetting any pending gait and stroke target.
+    def estop(self) -> None:
+        """E-stop: IDLE at once, forgetting any pending gait and stroke target; latched.
 
-        The driver has already cut the pulses, so there is no safe point to wait for; after a
-        reset the machine stays idle until a new gait is set (ISO 13850: a reset never
-        restarts motion by itself).
+        The driver has already cut the pulses, so there is no safe point to wait for. Until
+        reset_estop every gait but a stop is refused.
         """
+        self.estopped = True
         self._pending, self.strokes_target = None, 0
         if self.phase != Phase.IDLE:
             self._park()
+
+    def reset_estop(self) -> None:
+        """Unlatch; stay idle until a new gait is set (ISO 13850: a reset never restarts)."""
+        self.estopped = False
 
     def _enter(self, phase: int, now: float) -> None:
         self.phase, self._phase_start, self._changed = phase, now, True

@@ -16,7 +16,7 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from flipper_control.gait.errors import GaitError
-from flipper_control.gait.machine import GaitMachine
+from flipper_control.gait.machine import ESTOPPED_REFUSAL, GaitMachine
 from flipper_control.gait.params import (
     apply_limits,
     Gait,
@@ -63,7 +63,6 @@ PREDICTED_SWIM_S = 20.0
 MIN_PREDICTED_STROKES = 3
 SWIM_RESULT_KEPT_S = 60
 STATE_HISTORY_DEPTH = 130   # 10 s of 10 Hz states and 3 phase changes per second
-ESTOPPED_REFUSAL = 'e-stop engaged: reset_estop, then start or send a goal again'
 # Every action client subscribes to the action's feedback. With none for this long (after
 # DDS drops a dead client: its lease, 3 s in config/fastdds_profile.xml) the running Swim
 # goal's client is gone (SIGKILL, a lost link): the robot parks and the goal aborts.
@@ -109,7 +108,6 @@ class GaitPhase(Node):
         self.water_speed = 0.0
         self.water_note = ''
         self.active_goal = None
-        self.estopped = False   # servo_driver's latch (estop_state): no motion until reset
         self.estops = 0         # e-stops heard: a goal running across one is aborted
         # After an e-stop cmd_vel needs a zero twist before it moves the robot again: a held
         # stick (or a queued message) must not restart motion after the reset.
@@ -199,8 +197,7 @@ class GaitPhase(Node):
         if gait.mode == MODE_STOP and not gait.preset:   # a stop needs no valid swim fields
             self.machine.request_stop(self.now())
             return self.machine.gait.with_values(mode=MODE_STOP)
-        if self.estopped and gait.mode != MODE_STOP:
-            raise GaitError(ESTOPPED_REFUSAL)
+        self.machine.check_allowed(gait)
         applied = self._limited(resolve(gait, self.presets))
         if applied.mode != MODE_STOP:
             self.requested = applied
@@ -256,7 +253,7 @@ class GaitPhase(Node):
             return
         if abs(values[0]) < TWIST_DEADBAND and abs(values[1]) < TWIST_DEADBAND:
             self.cmd_vel_armed = True
-        elif not self.cmd_vel_armed and not self.estopped:
+        elif not self.cmd_vel_armed and not self.machine.estopped:
             self.rejected_inputs += 1
             self.get_logger().warn(f'cmd_vel rejected ({self.rejected_inputs} so far): after an '
                                    'e-stop, send a zero twist before moving again',
@@ -284,18 +281,18 @@ class GaitPhase(Node):
 
     def _on_estop_state(self, message: Bool) -> None:
         """Stop at once on an e-stop; after the reset stay idle (ISO 13850: no restart)."""
-        if message.data == self.estopped:
+        if message.data == self.machine.estopped:
             return
-        self.estopped = message.data
-        if self.estopped:
+        if message.data:
             self.estops += 1
             self.cmd_vel_armed = False
-            self.machine.halt()
+            self.machine.estop()
             if not self._wakeup.done():   # the Swim goal aborts
                 self._wakeup.set_result(True)
             self.get_logger().error('e-stop engaged: gait stopped; after reset_estop it stays '
                                     'idle until a new start or goal')
         else:
+            self.machine.reset_estop()
             self.get_logger().info('e-stop reset: idle until a new start or goal')
 
     def _apply_or_reject(self, source: str, gait: Gait) -> None:
@@ -314,7 +311,7 @@ class GaitPhase(Node):
         return gait_from_msg(goal.params).with_values(mode=MODE_SWIM)
 
     def _on_goal(self, goal_request: Swim.Goal) -> GoalResponse:
-        if self.estopped:
+        if self.machine.estopped:
             self.get_logger().warn(f'swim goal rejected: {ESTOPPED_REFUSAL}')
             return GoalResponse.REJECT
         try:

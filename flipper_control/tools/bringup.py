@@ -53,6 +53,9 @@ class Child:
     name: str
     argv: list[str]
     process: subprocess.Popen | None = None
+    # Recording is not worth a swim: an optional child's death is said, and the set runs on
+    # (the driver, the gait and the deadman are what stop a robot).
+    optional: bool = False
 
 
 def node_command(name: str, namespace: str, params_file: Path | None, *params: str) -> list[str]:
@@ -82,7 +85,8 @@ def children(args: argparse.Namespace, run_dir: Path) -> list[Child]:
     ]
     if args.record:
         result.append(Child('recorder', node_command('recorder', namespace, None,
-                                                     f'output:={run_dir / "bag"}')))
+                                                     f'output:={run_dir / "bag"}'),
+                            optional=True))
     if args.foxglove:
         result.append(Child('foxglove_server', node_command(
             'foxglove_server', namespace, params, f'host:={args.foxglove_host}',
@@ -134,16 +138,20 @@ class Supervisor:
                     child.argv, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
                     env={**os.environ, SUPERVISOR_PID_ENV: str(os.getpid())})
 
-    def dead(self) -> list[Child]:
-        return [c for c in self.members if c.process is not None and c.process.poll() is not None]
+    def dead(self, optional: bool = False) -> list[Child]:
+        return [c for c in self.members if c.process is not None and c.optional == optional
+                and c.process.poll() is not None]
+
+    def exit_line(self, child: Child) -> str:
+        log = self.log_dir / f'{child.name}.log'
+        return (f'{child.name} exited with {child.process.returncode}: {last_log_line(log)} '
+                f'(log: {log})')
 
     def failure(self) -> str | None:
         """Say which child died or stalled (and why, as far as bringup can tell), or None."""
         dead = self.dead()
         if dead:
-            log = self.log_dir / f'{dead[0].name}.log'
-            return (f'{dead[0].name} exited with {dead[0].process.returncode}: '
-                    f'{last_log_line(log)} (log: {log})')
+            return self.exit_line(dead[0])
         stalled = self.watch.stalled() if self.watch else []
         if stalled:
             (name, silent), others = stalled[0], [n for n, _ in stalled[1:]]
@@ -277,8 +285,13 @@ def main(argv: list[str] | None = None) -> int:
 
 def _supervise(supervisor: Supervisor, stop: dict) -> int:
     """Wait for Ctrl-C or a failure; say when the set is up, and the driver's problems."""
-    said, up, shown = '', False, False
+    said, up, shown, lost = '', False, False, set()
     while not stop['requested']:
+        for child in supervisor.dead(optional=True):
+            if child.name not in lost:
+                lost.add(child.name)
+                print(f'bringup: {supervisor.exit_line(child)}; the robot runs on without it',
+                      file=sys.stderr, flush=True)
         if not shown and (address := foxglove_address(supervisor.log_dir.parent)):
             shown = True
             print(f'bringup: Foxglove live view at {address} (Foxglove: Open connection -> '
