@@ -149,3 +149,20 @@ def pytest_collection_finish(session: pytest.Session) -> None:
         if start is not None and item.module not in started:
             started.add(item.module)
             start()
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """Mount a 2 MiB filesystem (tmpfs; needs root, as CI has) for one test."""
+    import subprocess
+
+    mount = tmp_path / 'disk'
+    mount.mkdir()
+    done = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=2m', 'tmpfs', str(mount)],
+                          capture_output=True, text=True)
+    if done.returncode:
+        pytest.skip(f'cannot mount a small tmpfs here: {done.stderr.strip()}')
+    try:
+        yield mount
+    finally:
+        subprocess.run(['umount', '-l', str(mount)], check=True)

@@ -114,6 +114,27 @@ def test_record_the_mock_swim_and_replay_it_onto_a_fresh_driver(graph, probe, tm
         assert replayed_gap == pytest.approx(recorded_gap, abs=0.05)
 
 
+def test_a_recorder_on_a_filling_disk_stops_with_one_line_and_a_readable_bag(graph, probe,
+                                                                           small_disk):
+    import os
+
+    from flipper_control.nodes.recorder import EXIT_RECORDING_STOPPED
+
+    publisher = probe.create_publisher(String, 'noise', 100)
+    recorder = graph.start('recorder', '-p', f'output:={small_disk / "bag"}', '-p',
+                           'topics:=[/noise]', '-p', 'min_free_mb:=1.0', '-p',
+                           'flush_interval_s:=0.1')
+    graph.wait_until(lambda: publisher.publish(String(data=os.urandom(20000).hex())) or
+                     recorder.done.is_set(), 30.0, 'the recorder to stop for space')
+    assert recorder.exit_code == EXIT_RECORDING_STOPPED
+    said = graph.wait_until(lambda: 'recording stopped: ' in graph.log_text() and
+                            graph.log_text(), 5.0, 'the stop said')
+    assert 'MB free on the disk of' in said
+    graph.stop(recorder)   # as run_node would now: finish() closes the bag
+    written = recorder.counters['/noise'].written
+    assert written > 0 and assert_rosbag2_reads(small_disk / 'bag') == written
+
+
 def test_kill_9_loses_at_most_the_last_flush(ros_node, tmp_path):
     bag = tmp_path / 'killed'
     publisher = ros_node.create_publisher(String, 'chatter', 100)

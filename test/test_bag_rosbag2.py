@@ -5,7 +5,7 @@ from pathlib import Path
 from bag_helpers import typestore
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.typesys.stores.ros2_jazzy import (
     builtin_interfaces__msg__Duration as RosbagsDuration,
@@ -166,3 +166,70 @@ def test_v8_qos_text_with_integers_reads_as_names():
         'unknown', 'best_effort', 'transient_local')
     assert playback_policies([entry]) == ('best_effort', 'transient_local')
     assert playback_policies([entry, RELIABLE]) == ('best_effort', 'volatile')
+
+
+def test_a_cut_bag_is_reindexed_into_one_rosbags_reads_and_the_original_is_kept(tmp_path):
+    folder = _our_bag(tmp_path / 'cut')
+    (folder / 'metadata.yaml').unlink()   # the recorder was killed: no metadata, no footer
+    [file] = folder.glob('*.mcap')
+    whole = file.read_bytes()
+    file.write_bytes(whole[:int(len(whole) * 0.4)])
+    survived = [(m.topic, m.data) for m in BagReader(folder).messages()]
+    assert 0 < len(survived) < 220
+    with pytest.raises((ReaderError, FileNotFoundError)):   # rosbags cannot open it
+        with Reader(folder):
+            pass
+    from ros_helpers import run_main
+
+    from flipper_control.tools.flipper_bag import main
+
+    result = run_main(main, 'reindex', str(folder))   # as a user runs it
+    assert result.returncode == 0, result.stderr
+    assert f'reindexed {folder}: {len(survived)} messages' in result.stdout
+    assert 'lost the rest of the file' in result.stderr   # the damage it read around
+    assert (tmp_path / 'cut.damaged' / file.name).read_bytes() == whole[:int(len(whole) * 0.4)]
+    with Reader(folder) as reader:   # the independent reader, metadata.yaml and all
+        assert reader.message_count == len(survived)
+        read = [(c.topic, bytes(raw)) for c, _, raw in reader.messages()]
+    assert sorted(read) == sorted(survived)
+
+
+def _fill(writer: BagWriter, count: int) -> list[str]:
+    import os
+
+    texts = [os.urandom(3000).hex() for _ in range(count)]   # 6 kB each, incompressible
+    writer.add_topic('/noise', 'std_msgs/msg/String')
+    for index, text in enumerate(texts):
+        writer.write('/noise', serialize_message(String(data=text)), 10**9 + index)
+    return texts
+
+
+def test_a_disk_that_fills_mid_chunk_leaves_the_bag_readable_to_its_last_chunk(small_disk):
+    writer = BagWriter(small_disk / 'bag', compression='none', chunk_size=64 * 1024)
+    written = _fill(writer, 500)   # 3 MB into 2 MiB: the disk fills inside a chunk
+    assert writer.stopped.startswith('write error on ') and 'No space left' in writer.stopped
+    accepted = 500 - writer.dropped
+    read = [deserialize_message(m.data, String).data for m in BagReader(small_disk / 'bag')
+            .messages()]
+    assert read == written[:len(read)]   # every finished chunk, nothing torn or invented
+    assert accepted - 2 * (64 * 1024 // 6000 + 1) <= len(read) <= accepted
+    folder = writer.close()   # what was cut is counted as it is on disk
+    meta = yaml.safe_load((folder / 'metadata.yaml').read_text())
+    assert meta['rosbag2_bagfile_information']['message_count'] == len(read)
+
+
+def test_under_the_free_space_kept_the_file_is_finished_and_resumes_when_space_returns(
+        small_disk):
+    filler = small_disk / 'filler'
+    filler.write_bytes(b'\0' * 1_000_000)
+    writer = BagWriter(small_disk / 'bag', compression='none', chunk_size=16 * 1024,
+                       flush_interval_s=0.0, min_free_bytes=400_000)
+    _fill(writer, 200)
+    assert 'MB free on the disk of' in writer.stopped and writer.dropped > 0
+    filler.unlink()
+    assert writer.resume()
+    writer.write('/noise', serialize_message(String(data='after')), 2 * 10**9)
+    folder = writer.close()
+    assert len(list(folder.glob('*.mcap'))) == 2
+    with Reader(folder) as reader:   # both files whole: summaries, footers, metadata.yaml
+        assert reader.message_count == 200 - writer.dropped + 1

@@ -14,7 +14,10 @@ crash must lose at most the last flush interval (docs/bags.md).
 """
 
 from dataclasses import dataclass, field
+import errno
+import os
 from pathlib import Path
+import shutil
 import time
 
 from mcap.writer import CompressionType, Writer
@@ -23,6 +26,7 @@ import yaml
 from flipper_control.bag.definitions import full_definition, is_generated_type, type_hash
 from flipper_control.bag.errors import BagError
 from flipper_control.bag.qos import dump_channel_qos, QosDict
+from flipper_control.bag.reader import BagReader
 
 COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
                'none': CompressionType.NONE}
@@ -50,14 +54,24 @@ class _File:
     first_ns: int | None = None
     last_ns: int = 0
     count: int = 0
+    topic_counts: dict[str, int] = field(default_factory=dict)
+    safe_bytes: int = 0     # the file's length up to its last finished chunk
+    closed: bool = False
 
 
 class BagWriter:
-    """Write serialized messages to a rosbag2-layout MCAP bag folder."""
+    """Write serialized messages to a rosbag2-layout MCAP bag folder.
+
+    A full disk never costs the bag: under min_free_bytes of free space (checked at each
+    flush) the file is finished while there is room, and on a write error it is cut back
+    to its last finished chunk; either way `stopped` says why, later messages are
+    counted in `dropped`, and resume() starts a new file once there is room again.
+    """
 
     def __init__(self, folder: str | Path, compression: str = 'zstd',
                  chunk_size: int = 64 * 1024, flush_interval_s: float = 1.0,
-                 split_size_bytes: int = 0, split_duration_s: float = 0.0) -> None:
+                 split_size_bytes: int = 0, split_duration_s: float = 0.0,
+                 min_free_bytes: int = 0) -> None:
         if compression not in COMPRESSION:
             raise BagError(f'compression must be one of {sorted(COMPRESSION)}, got '
                            f'{compression!r}')
@@ -70,8 +84,12 @@ class BagWriter:
         self.flush_interval_s = flush_interval_s
         self.split_size_bytes = split_size_bytes
         self.split_duration_ns = int(split_duration_s * 1e9)
+        self.min_free_bytes = min_free_bytes
         self.topics: dict[str, TopicInfo] = {}
         self.files: list[_File] = []
+        self.stopped = ''     # why writing stopped; '' while it records
+        self.dropped = 0      # messages not written since
+        self._out_of_space = False
         self._last_flush = time.monotonic()
         self._open_file()
 
@@ -80,7 +98,8 @@ class BagWriter:
         handle = path.open('wb')
         writer = Writer(handle, chunk_size=self.chunk_size, compression=self.compression)
         writer.start(profile='ros2', library=LIBRARY)
-        self.files.append(_File(path, writer, handle))
+        handle.flush()
+        self.files.append(_File(path, writer, handle, safe_bytes=handle.tell()))
         for topic in self.topics.values():
             self._register(topic)
 
@@ -112,31 +131,113 @@ class BagWriter:
         topic = TopicInfo(name, _canonical(type_name), list(offered_qos_profiles or []),
                           type_hash(type_name))
         self.topics[name] = topic
-        self._register(topic)
+        if not self.stopped:
+            self._guarded(lambda: self._register(topic))
 
     def write(self, topic: str, data: bytes, log_time_ns: int,
-              publish_time_ns: int | None = None) -> None:
-        """Append one serialized message; flushes by time and splits by size or duration."""
+              publish_time_ns: int | None = None) -> bool:
+        """Append one serialized message; flushes by time and splits by size or duration.
+
+        Return False for a message not written (writing stopped: see `stopped`).
+        """
         if topic not in self.topics:
             raise BagError(f'topic {topic} was not added to the bag')
         if not isinstance(log_time_ns, int) or log_time_ns < 0:
             raise BagError(f'log_time_ns must be an int >= 0 (ns), got {log_time_ns!r}')
+        if self.stopped or not self._guarded(lambda: self._add(topic, data, log_time_ns,
+                                                               publish_time_ns)):
+            self.dropped += 1
+            return False
+        if time.monotonic() - self._last_flush >= self.flush_interval_s:
+            self.flush()
+        return True
+
+    def _add(self, topic: str, data: bytes, log_time_ns: int,
+             publish_time_ns: int | None) -> None:
         self._maybe_split(log_time_ns)
         current = self.files[-1]
+        before = current.handle.tell()
         current.writer.add_message(channel_id=current.channels[topic], log_time=log_time_ns,
                                    data=data, publish_time=publish_time_ns or log_time_ns)
+        if current.handle.tell() != before:   # a chunk was finished: once on disk, it is safe
+            current.handle.flush()
+            current.safe_bytes = current.handle.tell()
         current.first_ns = log_time_ns if current.first_ns is None else current.first_ns
         current.last_ns = max(current.last_ns, log_time_ns)
         current.count += 1
+        current.topic_counts[topic] = current.topic_counts.get(topic, 0) + 1
         self.topics[topic].count += 1
-        now = time.monotonic()
-        if now - self._last_flush >= self.flush_interval_s:
-            self.flush()
 
     def flush(self) -> None:
-        """Finish the chunk in progress so a crash loses nothing written before this."""
-        self.files[-1].writer.flush()
+        """Finish the chunk in progress so a crash loses nothing written before this.
+
+        Then check the free space: under min_free_bytes the file is finished now, while
+        its summary still fits.
+        """
+        if self.stopped:
+            return
+        current = self.files[-1]
+        if not self._guarded(lambda: (current.writer.flush(), current.handle.flush())):
+            return
+        current.safe_bytes = current.handle.tell()
         self._last_flush = time.monotonic()
+        free = shutil.disk_usage(self.folder).free
+        if free < self.min_free_bytes:
+            self._out_of_space = True
+            self.stopped = (f'{free / 1e6:.1f} MB free on the disk of {self.folder}, under '
+                            f'the {self.min_free_bytes / 1e6:g} MB kept free')
+            self._guarded(lambda: self._close_file(current))
+
+    def resume(self) -> bool:
+        """Start a new file after a stop for space, once twice min_free_bytes are free."""
+        if not (self.stopped and self._out_of_space) or \
+                shutil.disk_usage(self.folder).free < 2 * self.min_free_bytes:
+            return False
+        self.stopped, self._out_of_space = '', False
+        return self._guarded(self._open_file)
+
+    def _guarded(self, write) -> bool:
+        """Run a write; on an OS error stop, cutting the file back to its last chunk."""
+        try:
+            write()
+            return True
+        except OSError as error:
+            self._write_failed(error)
+            return False
+
+    def _write_failed(self, error: OSError) -> None:
+        current = self.files[-1]
+        self._out_of_space = self._out_of_space or error.errno in (errno.ENOSPC, errno.EDQUOT)
+        self.stopped = self.stopped or (f'write error on {current.path}: '
+                                        f'{error.strerror or error}')
+        if current.closed:
+            return
+        current.closed = True
+        try:
+            current.handle.close()   # its buffer cannot be written: dropped with the error
+        except OSError:
+            pass
+        try:   # what follows the last finished chunk is a torn record
+            os.truncate(current.path, current.safe_bytes)
+        except OSError:
+            pass
+        self._recount(current)
+
+    def _recount(self, current: _File) -> None:
+        """Count what the cut file still holds, for metadata.yaml."""
+        held: dict[str, int] = {}
+        times = []
+        try:
+            for message in BagReader(current.path).messages():
+                held[message.topic] = held.get(message.topic, 0) + 1
+                times.append(message.log_time_ns)
+        except BagError:
+            pass
+        for topic, count in current.topic_counts.items():
+            self.topics[topic].count -= count - held.get(topic, 0)
+        current.topic_counts, current.count = held, len(times)
+        current.first_ns = min(times) if times else None
+        current.last_ns = max(times, default=0)
 
     def _maybe_split(self, log_time_ns: int) -> None:
         current = self.files[-1]
@@ -156,12 +257,22 @@ class BagWriter:
         current.writer.add_metadata('rosbag2', {'serialized_metadata': serialized})
         current.writer.finish()
         current.handle.close()
+        current.closed = True
 
     def close(self) -> Path:
-        """Finish the last file (summary, index) and write metadata.yaml; return the folder."""
-        self._close_file(self.files[-1])
-        (self.folder / 'metadata.yaml').write_text(yaml.safe_dump(self._metadata(),
-                                                                  sort_keys=False))
+        """Finish the last file (summary, index) and write metadata.yaml; return the folder.
+
+        BagError if metadata.yaml cannot be written (`flipper_bag reindex` rebuilds it).
+        """
+        current = self.files[-1]
+        if not current.closed:
+            self._guarded(lambda: self._close_file(current))
+        try:
+            (self.folder / 'metadata.yaml').write_text(yaml.safe_dump(self._metadata(),
+                                                                      sort_keys=False))
+        except OSError as error:
+            raise BagError(f'{self.folder}/metadata.yaml not written ({error.strerror}): '
+                           f'`flipper_bag reindex {self.folder}` rebuilds it') from error
         return self.folder
 
     def _metadata(self) -> dict:

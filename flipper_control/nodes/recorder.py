@@ -2,6 +2,7 @@
 
 from dataclasses import dataclass
 import sys
+import threading
 import time
 
 from rclpy.clock import Clock, ClockType
@@ -24,6 +25,7 @@ from flipper_control.nodes.common import (
 )
 
 QUEUE_DEPTH = 1000
+EXIT_RECORDING_STOPPED = 3   # the disk filled or a write failed; the bag is readable
 
 
 @dataclass(frozen=True)
@@ -39,6 +41,8 @@ class RecorderParameters:
     include_hidden_topics: bool
     discovery_period_s: float
     take_period_s: float
+    min_free_mb: float
+    resume_when_space: bool
 
 
 class Recorder(Node):
@@ -65,6 +69,12 @@ class Recorder(Node):
         self.declare_parameter('take_period_s', 0.05, describe(
             'how often to take what arrived (one wake-up for all topics; messages keep '
             'their arrival time)', True, float_range=(0.001, 0.5)))
+        self.declare_parameter('min_free_mb', 100.0, describe(
+            'stop recording (the file finished and readable) when the disk has less free; '
+            '0 = write until a write fails', True, float_range=(0.0, 1e6)))
+        self.declare_parameter('resume_when_space', False, describe(
+            'after such a stop, start a new file once twice min_free_mb are free; false: '
+            'exit (bringup says so; the robot runs on)', True))
         self.params = read_parameters(self, RecorderParameters)
         wanted = [t for t in self.params.topics if t]
         self.wanted = {t if t.startswith('/') else '/' + t for t in wanted} or None
@@ -74,7 +84,8 @@ class Recorder(Node):
             self.writer = BagWriter(output, self.params.compression,
                                     flush_interval_s=self.params.flush_interval_s,
                                     split_size_bytes=int(self.params.split_size_mb * 1e6),
-                                    split_duration_s=self.params.split_duration_s)
+                                    split_duration_s=self.params.split_duration_s,
+                                    min_free_bytes=int(self.params.min_free_mb * 1e6))
         except BagError as error:
             raise ConfigurationError(str(error)) from error
         self.counters: dict[str, TopicCounter] = {}
@@ -85,7 +96,10 @@ class Recorder(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)   # runs without /clock too
         self.create_timer(self.params.take_period_s, self._take, clock=steady)
         self.create_timer(self.params.discovery_period_s, self._discover)
-        self.create_timer(self.params.flush_interval_s, self.writer.flush)
+        self.create_timer(self.params.flush_interval_s, self._flush)
+        self.done = threading.Event()   # run_node ends the process when it is set
+        self.exit_code = 0
+        self._said_stop = False
         self._discover()
 
     def _discover(self) -> None:
@@ -135,17 +149,41 @@ class Recorder(Node):
             counter = self.counters[topic]
             for data, info in take_all(subscription, raw=True):
                 counter.saw(info.get('publication_sequence_number'))
-                self.writer.write(topic, data, arrival_ns(self, info),
-                                  info.get('source_timestamp') or None)
-                counter.written += 1
+                if self.writer.write(topic, data, arrival_ns(self, info),
+                                     info.get('source_timestamp') or None):
+                    counter.written += 1
+
+    def _flush(self) -> None:
+        """Finish the chunk (and watch the disk); say a stop once, then resume or end."""
+        self.writer.flush()
+        if not self.writer.stopped:
+            self._said_stop = False
+            return
+        if not self._said_stop:
+            self._said_stop = True
+            self.get_logger().error(f'recording stopped: {self.writer.stopped}; what was '
+                                    f'written is readable in {self.writer.folder}')
+        if self.params.resume_when_space:
+            if self.writer.resume():
+                self.get_logger().info(f'recording again, in {self.writer.files[-1].path}')
+        elif not self.done.is_set():
+            self.exit_code = EXIT_RECORDING_STOPPED
+            self.done.set()
 
     def finish(self) -> None:
         """Write the summary and metadata, then report per topic (also on SIGINT/SIGTERM)."""
         self._take()   # what arrived since the last take
-        folder = self.writer.close()
+        try:
+            folder = self.writer.close()
+        except BagError as error:
+            self.get_logger().error(str(error))
+            folder = self.writer.folder
         lines = [f'{topic}: {counter.report()}'
                  for topic, counter in sorted(self.counters.items())]
         self.get_logger().info(f'bag closed: {folder.resolve()}\n  ' + '\n  '.join(lines))
+        if self.writer.stopped:   # the last line: what bringup shows of a recorder that ended
+            self.get_logger().error(f'recording stopped: {self.writer.stopped} '
+                                    f'({self.writer.dropped} messages not written)')
         self.side.destroy_node()
 
 

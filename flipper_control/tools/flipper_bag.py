@@ -1,4 +1,4 @@
-"""flipper_bag: look inside MCAP bags (info, export to CSV, plots, a copy for Foxglove)."""
+"""flipper_bag: look inside MCAP bags (info, CSV export, plots, a Foxglove copy, reindex)."""
 
 import argparse
 from collections import defaultdict
@@ -13,6 +13,7 @@ import numpy as np
 from flipper_control.bag.definitions import full_definition
 from flipper_control.bag.errors import BagError
 from flipper_control.bag.reader import BagReader, message_class, ros_messages
+from flipper_control.bag.reindex import reindex
 from flipper_control.robot.description import BASE_FRAME, urdf_file
 from flipper_control.tools.estimate_rows import estimate_row, plot_estimates
 from flipper_control.viewer.scene import joint_positions, RobotScene, SCENE_TOPIC
@@ -188,6 +189,17 @@ def foxglove_copy(path: str, out: str) -> int:
     return 0
 
 
+def reindex_bag(path: str) -> int:
+    report = reindex(path)
+    for recovery in report.recovered:
+        print(f'damaged: {recovery.describe()}', file=sys.stderr)
+    for topic, why in report.skipped.items():
+        print(f'skipped {topic}: {why} (kept in {report.original})', file=sys.stderr)
+    print(f'reindexed {path}: {report.messages} messages in files with summaries and a '
+          f'metadata.yaml; the bag as it was: {report.original}')
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='flipper_bag', description=__doc__)
     sub = parser.add_subparsers(dest='command', required=True)
@@ -204,6 +216,9 @@ def main(argv: list[str] | None = None) -> int:
                         'and body transforms (and robot_description) the bag lacks')
     fg.add_argument('bag')
     fg.add_argument('--out', required=True, help='the new .mcap file')
+    sub.add_parser('reindex', help='make a bag cut by a crash or a full disk readable by '
+                   'every reader (summaries, metadata.yaml); the original is kept as '
+                   '<bag>.damaged').add_argument('bag')
     args = parser.parse_args(argv)
     try:
         if args.command == 'info':
@@ -212,6 +227,8 @@ def main(argv: list[str] | None = None) -> int:
             return export(args.bag, args.topic, args.csv)
         if args.command == 'foxglove':
             return foxglove_copy(args.bag, args.out)
+        if args.command == 'reindex':
+            return reindex_bag(args.bag)
         return plot(args.bag, args.out)
     except BagError as error:
         print(f'flipper_bag: error: {error}', file=sys.stderr)
