@@ -262,6 +262,48 @@ def bag_surface(cases: int) -> Outcome:
     return outcome
 
 
+def disk_surface(cases: int) -> Outcome:
+    """Fill a 2 MiB tmpfs under a bag writer at a random point: what it kept reads back."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+
+    mount = Path(tempfile.mkdtemp(prefix='fuzz_disk_'))
+    subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=2m', 'tmpfs', str(mount)], check=True)
+    strategy = st.tuples(st.integers(0, 1_900_000), st.sampled_from([0, 100_000, 500_000]),
+                         st.sampled_from([1024, 16 * 1024, 64 * 1024]),
+                         st.lists(st.integers(1, 30_000), min_size=60, max_size=300))
+
+    def check(case, outcome: Outcome) -> None:
+        filler_bytes, min_free, chunk_size, sizes = case
+        for entry in mount.iterdir():
+            shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
+        (mount / 'filler').write_bytes(b'\0' * filler_bytes)
+        writer = BagWriter(mount / 'bag', 'none', chunk_size=chunk_size, min_free_bytes=min_free)
+        writer.add_topic('/noise', 'std_msgs/msg/String')
+        kept = [text for index, text in enumerate('x' * size for size in sizes) if writer.write(
+            '/noise', serialize_message(String(data=text)), 10**9 + index)]
+        try:
+            writer.close()
+        except BagError:   # metadata.yaml did not fit: said, and reindex rebuilds it
+            pass
+        read = [len(m.data) for m in BagReader(mount / 'bag').messages()]
+        expected = [len(serialize_message(String(data=text))) for text in kept]
+        if writer.stopped:
+            outcome.rejected += 1
+        else:
+            outcome.accepted += 1
+        if read != expected[:len(read)]:
+            outcome.fail(f'read back {len(read)} messages that differ from those written')
+        elif not writer.stopped and len(read) != len(expected):
+            outcome.fail(f'{len(expected) - len(read)} messages lost with no stop said')
+
+    try:
+        return run_cases(Outcome('full disk'), cases, strategy, check)
+    finally:
+        subprocess.run(['umount', '-l', str(mount)], check=True)
+        mount.rmdir()
+
+
 def gait_surface(cases: int) -> Outcome:
     limits = GaitLimits(max_swing_velocity=5.5, max_swing_amplitude=1.6)
     strategy = st.tuples(st.integers(0, 3), gait_values, st.floats(0, 5), st.floats(0.001, 0.2))
@@ -305,6 +347,7 @@ def plain_surfaces(cases: int) -> dict[str, Callable[[], Outcome]]:
         'reply_parser': lambda: reply_surface(cases),
         'bag_bytes': lambda: bag_surface(cases),
         'gait_core': lambda: gait_surface(cases),
+        'full_disk': lambda: disk_surface(cases),
     }
 
 
@@ -644,8 +687,8 @@ def run(surfaces: list[str], cases: int, ros_cases: int) -> list[Outcome]:
 
 
 ALL_SURFACES = ['yaml_calibration', 'yaml_gaits', 'yaml_geometry', 'reply_parser', 'bag_bytes',
-                'gait_core', 'command', 'cmd_vel', 'water_current', 'estop_lock', 'set_gait',
-                'swim', 'inject_fault', 'parameters']
+                'gait_core', 'full_disk', 'command', 'cmd_vel', 'water_current', 'estop_lock',
+                'set_gait', 'swim', 'inject_fault', 'parameters']
 
 
 def main() -> int:

@@ -12,6 +12,12 @@ from process_guard import (  # noqa: F401 (hooks, found by name)
     pytest_sessionfinish,
 )
 import pytest
+from workers import (  # noqa: F401 (hooks, found by name)
+    pytest_collection_modifyitems,
+    pytest_runtest_logstart,
+    pytest_xdist_make_scheduler,
+    under_workers,
+)
 
 from flipper_control.dds import configure_dds
 
@@ -143,6 +149,8 @@ def pytest_collection_finish(session: pytest.Session) -> None:
     It runs at the lowest CPU priority while the other tests run; the module's test then
     collects its result.
     """
+    if under_workers():   # each worker collects every test: the test's fixture starts it
+        return
     started = set()
     for item in session.items:
         start = getattr(item.module, 'start_in_background', None)

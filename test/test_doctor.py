@@ -9,7 +9,7 @@ from ros_helpers import mock_on_pty
 
 from flipper_control.hardware.mock_device import MockMaestro
 
-pytestmark = pytest.mark.pty
+pytestmark = [pytest.mark.pty, pytest.mark.beside]
 
 ROOT = Path(__file__).resolve().parents[1]
 

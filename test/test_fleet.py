@@ -30,7 +30,7 @@ from flipper_control.namespace import (
     robot_namespace,
 )
 
-pytestmark = [pytest.mark.system, pytest.mark.timeout(180)]
+pytestmark = [pytest.mark.system, pytest.mark.beside, pytest.mark.timeout(180)]
 
 ROBOTS = ('robot1', 'robot2')
 PARK_TOLERANCE_RAD = 0.03

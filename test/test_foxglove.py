@@ -13,7 +13,7 @@ from ros_helpers import executable, spin_until, wait_for
 from flipper_control.hardware.calibration import JOINTS
 from flipper_control.tools.bringup import foxglove_address
 
-pytestmark = [pytest.mark.system, pytest.mark.timeout(180)]
+pytestmark = [pytest.mark.system, pytest.mark.beside, pytest.mark.timeout(180)]
 
 ROS_CHANNELS = {
     '/flipper/estimate': 'flipper_interfaces_msgs/msg/FlipperEstimate',

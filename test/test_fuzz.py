@@ -12,7 +12,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'bench'))
 import fuzz  # noqa: E402
 
 UNIT_SURFACES = ['yaml_calibration', 'yaml_gaits', 'yaml_geometry', 'reply_parser', 'gait_core']
-INSTALL_SURFACES = ['bag_bytes']   # real message types: the built interfaces
+INSTALL_SURFACES = ['bag_bytes', 'full_disk']   # real message types: the built interfaces
 ROS = [name for name in fuzz.ALL_SURFACES if name not in UNIT_SURFACES + INSTALL_SURFACES]
 
 

@@ -11,7 +11,7 @@ import subprocess
 import pytest
 from ros_helpers import run_main
 
-pytestmark = pytest.mark.system
+pytestmark = [pytest.mark.system, pytest.mark.beside]
 
 
 def run(*args: str) -> subprocess.CompletedProcess:

@@ -8,7 +8,7 @@ import sys
 from process_guard import SESSION_ENV
 import pytest
 
-pytestmark = [pytest.mark.system, pytest.mark.timeout(60)]
+pytestmark = [pytest.mark.system, pytest.mark.beside, pytest.mark.timeout(60)]
 
 LEAKY_TESTS = """
 import subprocess
@@ -22,7 +22,9 @@ def test_starts_a_sleeper_and_leaves_it():
 
 
 def test_stops_what_it_starts():
-    subprocess.Popen(['sleep', '301']).kill()
+    sleeper = subprocess.Popen(['sleep', '301'])
+    sleeper.kill()
+    sleeper.wait()   # a kill is delivered later: until then the sleeper still runs
 
 
 @pytest.fixture(scope='module')

@@ -15,7 +15,7 @@ import tempfile
 from process_guard import BACKGROUND_ENV
 import pytest
 
-pytestmark = [pytest.mark.system, pytest.mark.timeout(600)]
+pytestmark = [pytest.mark.system, pytest.mark.beside, pytest.mark.timeout(600)]
 
 ROOT = Path(__file__).resolve().parents[1]
 # The interface package is a subfolder of the flipper_control package, and colcon does not
