@@ -3,8 +3,9 @@
 The timed tests run on one worker, in order. A timed test bounds a latency or a period (a
 watchdog, a park, a stroke's phases); with timed tests on both cores, latencies reached
 0.2 s and such tests failed. The unit and install layers and the `beside` modules bound
-nothing: they run on the second worker, at a lower CPU priority while they run, so they
-take what the timed tests leave of the two cores.
+nothing: they run on the second worker under SCHED_IDLE (their child processes too), so
+they take only what the timed tests leave of the two cores; at nice 10 and at nice 19
+bringup's stop in a timed test still took 3.6 s and 2.8 s, against 1.3-1.6 s alone.
 
 xdist's own loadgroup does not group under pytest 9 (the group suffix it adds to node ids
 no longer reaches its scheduler), so the split is a scheduler of ours: xdist's loadscope
@@ -19,7 +20,6 @@ from pathlib import Path
 import pytest
 
 BESIDE_MARKERS = ('unit', 'install', 'beside')
-BESIDE_NICENESS = 19   # the timed tests first, always
 TIMED_SCOPE = 'timed'
 
 _beside: set[str] = set()
@@ -44,12 +44,13 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 
 
 def pytest_runtest_logstart(nodeid: str, location) -> None:
-    """Lower this worker's priority for an untimed test, restore it for a timed one."""
+    """Run an untimed test (and what it starts) only on idle CPU; a timed one normally."""
     if not under_workers():
         return
-    try:   # back to 0 needs root (CI's and the developers' machines run as root)
-        os.setpriority(os.PRIO_PROCESS, 0, BESIDE_NICENESS if nodeid in _beside else 0)
-    except PermissionError:
+    policy = os.SCHED_IDLE if nodeid in _beside else os.SCHED_OTHER
+    try:
+        os.sched_setscheduler(0, policy, os.sched_param(0))
+    except PermissionError:   # leaving SCHED_IDLE may need root (CI's and ours are root)
         pass
 
 
