@@ -59,7 +59,14 @@ def pytest_xdist_make_scheduler(config: pytest.Config, log):
     from xdist.scheduler import LoadScopeScheduling
 
     class TimedApart(LoadScopeScheduling):
-        """loadscope: every timed test in one scope, each untimed module in its own."""
+        """loadscope: every timed test in one scope, on a worker of its own.
+
+        The worker that takes the timed scope takes untimed ones only after it, and the
+        other worker only untimed ones: no worker goes back from SCHED_IDLE to a timed test
+        (threads it started while idle, a DDS participant's, would stay idle).
+        """
+
+        timed_node = None
 
         def _split_scope(self, nodeid: str) -> str:
             if not _beside:
@@ -67,5 +74,15 @@ def pytest_xdist_make_scheduler(config: pytest.Config, log):
                 _beside.update(json.loads(path.read_text()))
                 path.unlink(missing_ok=True)
             return nodeid.rsplit('::', 1)[0] if nodeid in _beside else TIMED_SCOPE
+
+        def _assign_work_unit(self, node) -> None:
+            if TIMED_SCOPE in self.workqueue and self.timed_node in (None, node):
+                self.timed_node = node
+                self.workqueue.move_to_end(TIMED_SCOPE, last=False)
+            elif next(iter(self.workqueue)) == TIMED_SCOPE:
+                self.workqueue.move_to_end(TIMED_SCOPE)   # for the timed worker alone
+                if next(iter(self.workqueue)) == TIMED_SCOPE:
+                    return
+            super()._assign_work_unit(node)
 
     return TimedApart(config, log)
