@@ -40,8 +40,9 @@ def test_bringup_exits_cleanly_on_sigint_with_servos_parked(ros_node, tmp_path):
             swimmer.mock[-1][1]['left_spread_servo'] - 1.0) < 0.02, 10.0, 'the held pose')
         started = time.monotonic()
         process.process.send_signal(signal.SIGINT)
-        code = process.process.wait(5.0)
-        elapsed = time.monotonic() - started
+        # Spun meanwhile: the mock's readings of the park must not fall out of the history.
+        spin_until(ros_node, lambda: process.process.poll() is not None, 5.0, 'bringup exit')
+        code, elapsed = process.process.returncode, time.monotonic() - started
         swimmer.observe(0.2)   # the mock's last readings after the stop
     finally:
         process.stop()

@@ -203,10 +203,10 @@ def test_a_deadman_too_slow_for_the_drivers_lock_timeout_is_refused(robots):
     from flipper_control.tools.flipperctl import main
 
     result = run_main(main, '--namespace', 'robot1', 'deadman', '--rate', '1.5')
-    assert result.returncode == 2
-    assert result.stderr.strip() == ('flipperctl: error: --rate 1.5 sends every 0.67 s, but the '
-                                     'driver e-stops after 0.5 s of silence: use --rate 4 or '
-                                     'more')
+    assert result.returncode == 2   # a warning first if the driver answered after 2 s
+    assert result.stderr.strip().splitlines()[-1] == (
+        'flipperctl: error: --rate 1.5 sends every 0.67 s, but the driver e-stops after 0.5 s '
+        'of silence: use --rate 4 or more')
 
 
 def test_a_deadman_that_finds_no_driver_says_so(fleet):
