@@ -16,7 +16,10 @@ def configure_dds(environ: dict = os.environ) -> None:
     finds the running services within 0.5 s, not 3 s. UDPv4 only: with Fast DDS's default
     shared-memory transport, publish() blocked for 0.1-0.33 s while other processes were
     starting and matching (1 watchdog trip in 2 of 4 demo runs; with UDPv4 only, 0 in 4).
-    Both figures: docs/benchmarks.md.
+    Asynchronous publication: Jazzy's default, synchronous, blocked gait_phase's publish up
+    to 0.32 s while a participant joined (bench/churn.py: 3 watchdog trips in 2 min of
+    operators joining; asynchronous: 1, largest gap 0.11 s, wire latency no worse). Figures:
+    docs/benchmarks.md.
     """
     from flipper_control.yaml_file import package_share
 
@@ -26,3 +29,4 @@ def configure_dds(environ: dict = os.environ) -> None:
         return   # the user's profile decides it all (Fast DDS 2.x, 3.x names)
     environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(package_share() / 'config' / FASTDDS_PROFILE)
     environ.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
+    environ.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'ASYNCHRONOUS')

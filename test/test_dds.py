@@ -16,6 +16,7 @@ def test_a_bare_environment_gets_our_profile_and_udp_only():
     assert environ['FASTRTPS_DEFAULT_PROFILES_FILE'].endswith(f'config/{FASTDDS_PROFILE}')
     assert os.path.isfile(environ['FASTRTPS_DEFAULT_PROFILES_FILE'])
     assert environ['FASTDDS_BUILTIN_TRANSPORTS'] == 'UDPv4'
+    assert environ['RMW_FASTRTPS_PUBLICATION_MODE'] == 'ASYNCHRONOUS'
 
 
 @pytest.mark.unit
@@ -29,10 +30,11 @@ def test_a_users_own_profile_or_another_rmw_is_left_alone(user):
 
 
 @pytest.mark.unit
-def test_a_users_transport_choice_is_kept_under_our_profile():
-    environ = {'FASTDDS_BUILTIN_TRANSPORTS': 'SHM'}
+def test_a_users_transport_and_publication_mode_are_kept_under_our_profile():
+    environ = {'FASTDDS_BUILTIN_TRANSPORTS': 'SHM', 'RMW_FASTRTPS_PUBLICATION_MODE': 'AUTO'}
     configure_dds(environ)
     assert environ['FASTDDS_BUILTIN_TRANSPORTS'] == 'SHM'
+    assert environ['RMW_FASTRTPS_PUBLICATION_MODE'] == 'AUTO'
     assert 'FASTRTPS_DEFAULT_PROFILES_FILE' in environ
 
 
