@@ -106,7 +106,6 @@ class ServoDriver(LifecycleNode):
         self._estop_published: bool | None = None
         self._publish_estop_state()
         self.configure_failure = ''
-        self.activate_refusal = ''
         self._activate_on_lock = False
         self._failed_calibration: tuple | None = None   # file_stamp at a failed load
         # Twice a second: bringup takes diagnostics as the driver's heartbeat (1 s to stall).
@@ -191,9 +190,9 @@ class ServoDriver(LifecycleNode):
     def _activate_or_retry(self) -> None:
         if self.trigger_activate() == TransitionCallbackReturn.SUCCESS:
             return
-        if self.activate_refusal:
+        if self.core is not None and self.core.waiting_for_lock:
             self._activate_on_lock = True
-        else:   # the device did not answer: on_error closed the port
+        else:   # the device did not answer: on_error closed the port (core None)
             self._retry_autostart()
 
     def _retry_autostart(self) -> None:
@@ -259,10 +258,8 @@ class ServoDriver(LifecycleNode):
         with self.lock:
             refusal = self.core.activate()
         if refusal:
-            self.activate_refusal = refusal
             self.get_logger().error(f'activate refused: {refusal}')
             return TransitionCallbackReturn.FAILURE
-        self.activate_refusal = ''
         self.get_logger().info('active: accepting flipper/command')
         self._diagnostics()   # a state change is on /diagnostics at once, not at the next tick
         return TransitionCallbackReturn.SUCCESS
