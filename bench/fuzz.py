@@ -4,14 +4,17 @@ Run: source scripts/env.sh && python bench/fuzz.py [--cases 10000] [--surfaces N
     [--seed 0]
 
 Plain surfaces (no DDS): the three YAML files mutated field by field, the driver's reply
-parser fed by a hostile device, bag files mutated byte by byte, the gait core fed any gait.
+parser fed by a hostile device, bag files mutated byte by byte, the gait core fed any gait,
+the recorder's bag writer on a filesystem that fills at a drawn byte.
 ROS surfaces: bringup on the mock in a ROS domain of its own; this process publishes and
 calls what an operator can (flipper/command, cmd_vel, water_current, estop_lock, SetGait,
-Swim goals and cancels, InjectFault, every node's parameters). After every case: bringup
-and every node are alive (each heartbeat arrived within 1.5 s), a rejection has a reason,
-what was accepted is within bounds, the mock's pulses stayed within the calibrated range.
-After each ROS surface: stop, and the mock parks within the bounded time. Prints a table;
-docs/reliability.md records a run. test/test_fuzz.py runs the same surfaces, fewer cases.
+Swim goals and cancels, InjectFault, every node's parameters), and starts Swim clients
+(flipperctl swim) that die by SIGKILL, SIGHUP or SIGTERM mid-swim. After every
+case: bringup and every node are alive (each heartbeat arrived within 1.5 s), a rejection
+has a reason, what was accepted is within bounds, the mock's pulses stayed within the
+calibrated range. After each ROS surface: stop, and the mock parks within the bounded
+time. Prints a table; docs/reliability.md records a run. test/test_fuzz.py runs the same
+surfaces, fewer cases.
 """
 
 import argparse
@@ -20,6 +23,7 @@ from dataclasses import dataclass, field
 import math
 from pathlib import Path
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -44,7 +48,8 @@ from flipper_control.model.errors import ModelError
 from flipper_control.model.estimate import estimate_pair
 from flipper_control.model.geometry import load_geometry
 from flipper_control.model.stroke import MAX_PHASE_S, MIN_SWING_PHASE_S
-from flipper_control.phases import Phase
+from flipper_control.nodes.gait_phase import SWIM_CLIENT_GONE_S
+from flipper_control.phases import Phase, SWIMMING
 from flipper_control.yaml_file import config_dir
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,6 +61,9 @@ PARK_BOUND_S = MAX_STOP_DELAY_S + 3.0   # stop delay, then the servo lag and the
 # Set at run time without a /clock, use_sim_time stops a node's ROS timers: bringup then
 # reports the stall and stops the set (safe, by design), which would end the run.
 UNFUZZED_PARAMETERS = {'use_sim_time'}
+DDS_LEASE_S = 3.0   # config/fastdds_profile.xml leaseDuration: a killed participant goes then
+CLIENT_GONE_BOUND_S = DDS_LEASE_S + SWIM_CLIENT_GONE_S + 2.0
+DYING_CLIENT_CASES = 30   # a flipperctl process per case, seconds each
 SEED = 0
 
 floats = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
@@ -371,6 +379,7 @@ class Rig:
         self.mock: dict[str, float] = {}
         self.out_of_range: list[str] = []
         self.diagnostics: dict[str, str] = {}
+        self.gait_phase = Phase.IDLE
         self._subscribe()
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
@@ -388,6 +397,10 @@ class Rig:
             self.node.create_subscription(kind, topic, self._heard(topic), 10)
         self.node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics, 10)
         self.node.create_subscription(JointState, 'mock/joint_states', self._on_mock, 10)
+        self.node.create_subscription(GaitState, 'flipper/gait_state', self._on_gait, 10)
+
+    def _on_gait(self, message) -> None:
+        self.gait_phase = Phase(message.phase)
 
     def _heard(self, topic: str):
         return lambda _message: self.heard.__setitem__(topic, time.monotonic())
@@ -620,6 +633,42 @@ def ros_surfaces(rig: Rig, cases: int) -> dict[str, Callable[[], Outcome]]:
         node.destroy_publisher(lock_pub)
         return outcome
 
+    def dying_client(case, outcome: Outcome) -> None:
+        preset, strokes, sig, after_s = case
+        client = subprocess.Popen([shutil.which('flipperctl'), 'swim', str(strokes),
+                                   '--preset', preset], stdout=subprocess.DEVNULL,
+                                  stderr=subprocess.PIPE, text=True)
+        try:
+            rig.wait(lambda: rig.gait_phase in SWIMMING or client.poll() is not None, 30.0)
+            if rig.gait_phase not in SWIMMING:
+                outcome.fail(f'flipperctl swim {strokes} --preset {preset} never swam')
+                return
+            outcome.accepted += 1
+            _paced(after_s)
+            client.send_signal(sig)   # SIGKILL: no cancel, the client is just gone
+            client.wait(10.0)
+        finally:
+            if client.poll() is None:
+                client.kill()
+            client.communicate()
+        bound = CLIENT_GONE_BOUND_S + PARK_BOUND_S
+        if not rig.wait(lambda: rig.gait_phase == Phase.IDLE, bound):
+            outcome.fail(f'still swimming {bound:g} s after {sig.name} to its client')
+
+    def dying_client_surface() -> Outcome:
+        nonlocal swim
+        swim.destroy()   # this process's own action client would keep any goal's client seen
+        try:
+            return run_cases(Outcome('Swim client dies'), min(cases, DYING_CLIENT_CASES),
+                             st.tuples(st.sampled_from(['forward_85', 'turn_left_155']),
+                                       st.sampled_from([0, 0, 50]),
+                                       st.sampled_from([signal.SIGKILL, signal.SIGKILL,
+                                                        signal.SIGHUP, signal.SIGTERM]),
+                                       st.floats(0.0, 1.5)), _checked(rig, dying_client))
+        finally:
+            swim = ActionClient(node, Swim, 'flipper/swim')
+            rig.wait(swim.server_is_ready, 30.0)
+
     ages = st.one_of(st.none(), st.integers(-10**6, 10**6))
     return {
         'command': lambda: run_cases(Outcome('flipper/command'), cases, st.tuples(st.builds(
@@ -630,6 +679,7 @@ def ros_surfaces(rig: Rig, cases: int) -> dict[str, Callable[[], Outcome]]:
         'water_current': lambda: run_cases(Outcome('water_current'), cases,
                                            st.tuples(floats, floats, floats),
                                            _checked(rig, water)),
+        'swim_client_dies': dying_client_surface,   # before estop_lock, which latches
         'estop_lock': lock_surface,
         'set_gait': lambda: run_cases(Outcome('SetGait'), cases, gait_params,
                                       _checked(rig, gait)),
@@ -687,8 +737,9 @@ def run(surfaces: list[str], cases: int, ros_cases: int) -> list[Outcome]:
 
 
 ALL_SURFACES = ['yaml_calibration', 'yaml_gaits', 'yaml_geometry', 'reply_parser', 'bag_bytes',
-                'gait_core', 'full_disk', 'command', 'cmd_vel', 'water_current', 'estop_lock',
-                'set_gait', 'swim', 'inject_fault', 'parameters']
+                'gait_core', 'full_disk', 'command', 'cmd_vel', 'water_current',
+                'swim_client_dies', 'estop_lock', 'set_gait', 'swim', 'inject_fault',
+                'parameters']
 
 
 def main() -> int:

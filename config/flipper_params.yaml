@@ -42,6 +42,6 @@
   ros__parameters:
     host: 127.0.0.1                 # 0.0.0.0 opens the view (and its e-stop and cmd_vel) to the network
     port: 8765                      # Foxglove's default; 0 = any free port
-    client_publish_topics: [cmd_vel]
+    client_publish_topics: [cmd_vel, estop_request]
     services: [estop, reset_estop, flipper/start, flipper/stop]
     scene_rate_hz: 20.0             # transforms and membrane updates per second, at most

@@ -157,6 +157,36 @@ def test_in_a_burst_of_estop_and_reset_calls_no_estop_is_refused_by_us_or_lost(l
     assert _call(client, '/reset_estop')['value']['success']
 
 
+def _driver_estop_requests(client: FoxgloveClient) -> int | None:
+    """Return the driver's estop_requests counter in its latest diagnostics, if any yet."""
+    for array in reversed(_values(client, '/diagnostics')):
+        for status in array['status']:
+            values = {v['key']: v['value'] for v in status['values']}
+            if 'estop_requests' in values:
+                return int(values['estop_requests'])
+    return None
+
+
+def test_estops_published_on_estop_request_all_reach_the_driver_during_a_call_burst(live):
+    """The SDK refuses calls beyond 32 in handlers; a client's message it never refuses."""
+    _, client = live
+    client.send('subscribe', topic='/diagnostics')
+    client.wait_for(lambda: _driver_estop_requests(client) is not None, 15.0,
+                    'the driver counting e-stop requests')
+    before = _driver_estop_requests(client)
+    answers = len(client.of('response')) + len(client.of('callFailure'))
+    for _ in range(100):   # back to back, each e-stop beside a reset call
+        client.send('call', service='/reset_estop', request={})
+        client.send('publish', topic='/estop_request', schemaName='std_msgs/msg/Bool',
+                    definition='bool data', value={'data': True})
+    client.wait_for(lambda: len(client.of('response')) + len(client.of('callFailure'))
+                    - answers >= 100, 60.0, 'an answer to every reset call')
+    client.wait_for(lambda: _driver_estop_requests(client) >= before + 100, 15.0,
+                    'the driver hearing all 100 e-stops')
+    assert _driver_estop_requests(client) == before + 100
+    assert _call(client, '/reset_estop')['value']['success']
+
+
 def test_a_hostile_client_is_refused_and_counted_and_the_server_keeps_serving(live, probe):
     graph, client = live
     client.send('publish', topic='/flipper/command', schemaName='geometry_msgs/msg/Twist',

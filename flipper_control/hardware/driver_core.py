@@ -91,6 +91,7 @@ class DriverCounters:
     coalesced_commands: int = 0
     watchdog_trips: int = 0
     estops: int = 0
+    estop_requests: int = 0   # every e-stop asked for, latched already or not
     disconnects: int = 0
     replies: int = 0
     reply_timeouts: int = 0
@@ -235,6 +236,7 @@ class DriverCore:
     def estop(self, why: str) -> bool:
         """Latch the e-stop (pulses off); return False if it was already latched."""
         self.pulses_off()
+        self.counters.estop_requests += 1
         if self.estopped:
             return False
         self.estopped, self.estop_reason = True, why

@@ -72,8 +72,12 @@ def robot_frame(node: Node, frame: str) -> str:
 ESTOP_STATE_TOPIC = 'estop_state'
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# estop and reset_estop, both ends: ROS's default service QoS keeps 10 requests, and a
-# burst of calls beyond that lost e-stop requests in the driver's queue.
+# A std_msgs/Bool true here engages the e-stop, as the estop service does (false is ignored).
+# The topic for clients whose service calls are rate-limited (Foxglove's SDK refuses a
+# client's 33rd call in a handler; it never refuses a client's message).
+ESTOP_REQUEST_TOPIC = 'estop_request'
+# estop, reset_estop and estop_request, both ends: ROS's default depth keeps 10 requests,
+# and a burst of calls beyond that lost e-stop requests in the driver's queue.
 ESTOP_SERVICE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                                durability=DurabilityPolicy.VOLATILE)
 

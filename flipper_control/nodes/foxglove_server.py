@@ -29,6 +29,7 @@ from flipper_control.nodes.common import (
     arrival_ns,
     ConfigurationError,
     describe,
+    ESTOP_REQUEST_TOPIC,
     ESTOP_SERVICE_QOS,
     polled_node,
     qos_for,
@@ -56,6 +57,7 @@ else:
 
 # Topics a Foxglove client may publish on, with the type the graph expects there.
 CLIENT_TOPIC_TYPES = {'cmd_vel': 'geometry_msgs/msg/Twist',
+                      ESTOP_REQUEST_TOPIC: 'std_msgs/msg/Bool',
                       'water_current': 'geometry_msgs/msg/Vector3Stamped'}
 TRIGGER_SERVICES = ('estop', 'reset_estop', 'flipper/start', 'flipper/stop')
 SERVICE_TIMEOUT_S = 5.0
@@ -87,7 +89,7 @@ class FoxgloveServer(Node):
         self.declare_parameter('port', DEFAULT_PORT, describe(
             'WebSocket port; 0 = any free port (the log and address_file say which)', True,
             int_range=(0, 65535)))
-        self.declare_parameter('client_publish_topics', ['cmd_vel'], describe(
+        self.declare_parameter('client_publish_topics', ['cmd_vel', ESTOP_REQUEST_TOPIC], describe(
             f'topics Foxglove clients may publish on, of {sorted(CLIENT_TOPIC_TYPES)}', True))
         self.declare_parameter('services', list(TRIGGER_SERVICES), describe(
             f'std_srvs/Trigger services offered to clients, of {list(TRIGGER_SERVICES)}', True))
@@ -115,7 +117,8 @@ class FoxgloveServer(Node):
         self.create_publisher(String, 'robot_description', latched).publish(String(data=urdf))
         self.client_publishers = {
             self.resolve_topic_name(topic): self.create_publisher(
-                message_class(CLIENT_TOPIC_TYPES[topic]), topic, QUEUE_DEPTH)
+                message_class(CLIENT_TOPIC_TYPES[topic]), topic,
+                ESTOP_SERVICE_QOS if topic == ESTOP_REQUEST_TOPIC else QUEUE_DEPTH)
             for topic in params.client_publish_topics}
         self.forwarding: dict = {}
         self._waiting, self._waiting_lock = 0, threading.Lock()   # calls in _wait_for_answer

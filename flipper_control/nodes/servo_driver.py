@@ -37,6 +37,7 @@ from flipper_control.namespace import DRIVER_STATUS_SUFFIX
 from flipper_control.nodes.common import (
     declare_executor,
     describe,
+    ESTOP_REQUEST_TOPIC,
     ESTOP_SERVICE_QOS,
     ESTOP_STATE_TOPIC,
     LATCHED_QOS,
@@ -99,6 +100,8 @@ class ServoDriver(LifecycleNode):
         self.create_subscription(FlipperCommand, 'flipper/command', self._on_command, 10)
         self.create_subscription(Bool, 'estop_lock', self._on_estop_lock, 10)
         self.create_service(Trigger, 'estop', self._on_estop, qos_profile=ESTOP_SERVICE_QOS)
+        self.create_subscription(Bool, ESTOP_REQUEST_TOPIC, self._on_estop_request,
+                                 ESTOP_SERVICE_QOS)
         self.create_service(Trigger, 'reset_estop', self._on_reset_estop,
                             qos_profile=ESTOP_SERVICE_QOS)
         self.estop_state_pub = self.create_publisher(Bool, ESTOP_STATE_TOPIC, LATCHED_QOS)
@@ -364,6 +367,11 @@ class ServoDriver(LifecycleNode):
         self._diagnostics()   # at once, not at the next tick
         response.success, response.message = True, 'e-stop latched: pulses off'
         return response
+
+    def _on_estop_request(self, message: Bool) -> None:
+        if message.data:
+            self._engage_estop(f'true on {ESTOP_REQUEST_TOPIC}')
+            self._diagnostics()
 
     def _on_reset_estop(self, request: Trigger.Request,
                         response: Trigger.Response) -> Trigger.Response:

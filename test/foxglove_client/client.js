@@ -22,6 +22,7 @@ const readline = require('readline');
 const channels = new Map();      // topic -> advertised channel
 const readers = new Map();       // subscription id -> {topic, reader}
 const services = new Map();      // name -> advertised service
+const published = new Map();    // 'topic schemaName' -> {id, writer}: one advertisement
 const pendingCalls = new Map();  // call id -> {service, reader}
 let nextCallId = 1;
 
@@ -117,9 +118,13 @@ const commands = {
     emit({ event: 'subscribed', topic });
   },
   publish({ topic, schemaName, definition, value }) {
-    const id = client.advertise({ topic, encoding: 'cdr', schemaName, schemaEncoding: 'ros2msg',
-      schema: definition });
-    client.sendMessage(id, codecFor(definition).writer.writeMessage(value));
+    const key = `${topic} ${schemaName}`;
+    if (!published.has(key)) {
+      published.set(key, { id: client.advertise({ topic, encoding: 'cdr', schemaName,
+        schemaEncoding: 'ros2msg', schema: definition }), writer: codecFor(definition).writer });
+    }
+    const { id, writer } = published.get(key);
+    client.sendMessage(id, writer.writeMessage(value));
     emit({ event: 'published', topic });
   },
   publishRaw({ topic, schemaName, hex }) {
