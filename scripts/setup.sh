@@ -70,24 +70,36 @@ build_inputs() {
     ls package.xml setup.py setup.cfg LICENSE CHANGELOG.rst flipper_interfaces_msgs/package.xml \
        flipper_interfaces_msgs/CMakeLists.txt
     find resource config launch urdf foxglove flipper_interfaces_msgs/msg flipper_interfaces_msgs/srv \
-       flipper_interfaces_msgs/action -type f -not -path '*/__pycache__/*' 2>/dev/null
+       flipper_interfaces_msgs/action local_interfaces -type f -not -path '*/__pycache__/*' 2>/dev/null
   } | sort
 }
 
+# tf2_msgs for /tf: the real package where Python finds one (a sourced full install);
+# else the standard message, built from local_interfaces/ into this checkout's build only
+# (copied under build/, which colcon ignores, so a user's workspace never finds it).
+local_tf2_msgs() {
+  "$VENV/bin/python" -c 'import tf2_msgs' 2>/dev/null && return 0
+  local copy="$ROOT/build/local_interfaces/tf2_msgs"
+  rm -rf "$copy" && mkdir -p "$copy" && cp -r "$ROOT/local_interfaces/tf2_msgs/." "$copy/"
+  mv "$copy/package.xml.in" "$copy/package.xml"
+  echo "$copy"
+}
+
 colcon_build() {
-  local stamp="$ROOT/install/.flipper-build.sha256" want
-  want="$( (build_inputs; build_inputs | xargs cat; cat "$VENV/.flipper-lock.sha256") | sha256sum | cut -d' ' -f1)"
+  local stamp="$ROOT/install/.flipper-build.sha256" want extra
+  extra="$(local_tf2_msgs)"
+  want="$( (build_inputs; build_inputs | xargs cat; cat "$VENV/.flipper-lock.sha256"; echo "$extra") | sha256sum | cut -d' ' -f1)"
   if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
     say "colcon build up to date ($ROOT/install)"
     return 0
   fi
-  say "colcon build (flipper_interfaces_msgs, flipper_control)"
+  say "colcon build (flipper_interfaces_msgs, flipper_control${extra:+, tf2_msgs from local_interfaces})"
   (
     cd "$ROOT"
     export CMAKE_PREFIX_PATH="$VENV" AMENT_PREFIX_PATH="$VENV"
     # shellcheck disable=SC1091
     source "$VENV/bin/activate"
-    colcon --log-base "$ROOT/log" build --symlink-install --base-paths . flipper_interfaces_msgs \
+    colcon --log-base "$ROOT/log" build --symlink-install --base-paths . flipper_interfaces_msgs $extra \
       --build-base "$ROOT/build" --install-base "$ROOT/install" \
       --event-handlers console_cohesion- status- summary+ \
       --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$VENV/bin/python" >"$ROOT/log/colcon-build.txt" 2>&1 \
