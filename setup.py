@@ -18,6 +18,7 @@ EXECUTABLES = {
     'recorder': 'flipper_control.nodes.recorder:main',
     'replay': 'flipper_control.nodes.replay:main',
     'foxglove_server': 'flipper_control.nodes.foxglove_server:main',
+    'state_publisher': 'flipper_control.nodes.state_publisher:main',
     'bringup': 'flipper_control.tools.bringup:main',
     'flipperctl': 'flipper_control.tools.flipperctl:main',
     'flipper_bag': 'flipper_control.tools.flipper_bag:main',

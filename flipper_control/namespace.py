@@ -46,8 +46,8 @@ def driver_status_name(namespace: str) -> str:
 def frame_id(namespace: str, frame: str) -> str:
     """Return this robot's id of a frame: 'robot1/base_link' under /robot1 (a tf prefix).
 
-    Frames of several robots then never collide in one viewer; the world frame is shared
-    and not prefixed (description.WORLD_FRAME).
+    Frames of several robots then never collide in one viewer or on one /tf; each robot
+    has its own odom (robot1/odom, REP 105). A shared map frame is the user's to add.
     """
     name = robot_name(namespace)
     return f'{name}/{frame}' if name else frame

@@ -78,7 +78,10 @@ build_inputs() {
 # else the standard message, built from local_interfaces/ into this checkout's build only
 # (copied under build/, which colcon ignores, so a user's workspace never finds it).
 local_tf2_msgs() {
-  "$VENV/bin/python" -c 'import tf2_msgs' 2>/dev/null && return 0
+  # (found in this checkout's own install/ from an earlier build does not count)
+  ROOT="$ROOT" "$VENV/bin/python" -c 'import os, sys, tf2_msgs
+sys.exit(tf2_msgs.__file__.startswith(os.path.join(os.environ["ROOT"], "install", "")))' \
+    2>/dev/null && return 0
   local copy="$ROOT/build/local_interfaces/tf2_msgs"
   rm -rf "$copy" && mkdir -p "$copy" && cp -r "$ROOT/local_interfaces/tf2_msgs/." "$copy/"
   mv "$copy/package.xml.in" "$copy/package.xml"

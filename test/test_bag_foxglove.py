@@ -80,7 +80,7 @@ def _bag(folder) -> None:
                                   'right_swing'], position=[servo, 0.1, servo, math.nan])
         joints.header.frame_id = 'base_link'
         odometry = Odometry(child_frame_id='base_link')
-        odometry.header.frame_id = 'world'
+        odometry.header.frame_id = 'odom'
         odometry.pose.pose.position.x = 0.01 * index
         odometry.pose.pose.orientation.w = 1.0
         stamp = 1_000_000_000 + index * 20_000_000
@@ -117,7 +117,7 @@ def test_the_copy_adds_transforms_from_the_kinematics_and_the_description(tmp_pa
             {'left_spread_servo': servo, 'left_swing': 0.1, 'right_spread_servo': servo})}
         assert found[('left_flipper', 'left_toe_a')][1] == pytest.approx(
             list(expected[('left_flipper', 'left_toe_a')]), abs=1e-12)
-    bodies = [t[('world', 'base_link')][0][0] for t in transforms if ('world', 'base_link') in t]
+    bodies = [t[('odom', 'base_link')][0][0] for t in transforms if ('odom', 'base_link') in t]
     assert bodies == pytest.approx([0.01 * i for i in range(len(SERVO_ANGLES))])
 
 

@@ -7,10 +7,15 @@ bringup's set with the mock and foxglove_server on a free port, in this process
 
 from foxglove_peer import FoxgloveClient, TWIST_DEFINITION
 from geometry_msgs.msg import Twist
+import numpy as np
 import pytest
 from ros_helpers import executable, spin_until, wait_for
+from scipy.spatial.transform import Rotation
 
 from flipper_control.hardware.calibration import JOINTS
+from flipper_control.model.kinematics import SIDES
+from flipper_control.robot.description import toe_tip_frame, TOES
+from flipper_control.robot.kinematic_tree import KinematicTree
 from flipper_control.tools.bringup import foxglove_address
 
 pytestmark = [pytest.mark.system, pytest.mark.beside, pytest.mark.timeout(180)]
@@ -23,10 +28,12 @@ ROS_CHANNELS = {
     '/mock/odometry': 'nav_msgs/msg/Odometry',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
     '/robot_description': 'std_msgs/msg/String',
+    '/tf': 'tf2_msgs/msg/TFMessage',
+    '/tf_static': 'tf2_msgs/msg/TFMessage',
 }
 SERVICES = ('estop', 'reset_estop', 'flipper/start', 'flipper/stop')
-SCENE_CHANNELS = {'/flipper/transforms': 'foxglove.FrameTransforms',
-                  '/flipper/membrane': 'foxglove.SceneUpdate'}
+SCENE_CHANNELS = {'/flipper/membrane': 'foxglove.SceneUpdate'}
+TIP_TOLERANCE_M = 1e-9
 
 
 @pytest.fixture(scope='module')
@@ -66,6 +73,49 @@ def _services(client: FoxgloveClient) -> dict[str, str]:
     return offered
 
 
+def _pose(transform: dict) -> tuple:
+    t, r = transform['transform']['translation'], transform['transform']['rotation']
+    return (np.array([t['x'], t['y'], t['z']]),
+            Rotation.from_quat([r['x'], r['y'], r['z'], r['w']]))
+
+
+def _check_toe_tips_against_the_kinematics(client: FoxgloveClient, urdf: str) -> None:
+    """Odom -> base_link -> each toe tip from /tf and /tf_static, against the URDF's FK."""
+    def stamp(message: dict) -> tuple:
+        return message['sec'], message['nanosec']
+
+    def matched() -> tuple | None:   # a /tf of the joints and the joint_states it came from
+        joints = {stamp(m['header']['stamp']): m for m in _values(client, '/joint_states')}
+        for message in reversed(_values(client, '/tf')):
+            moving = message['transforms']
+            if moving and moving[0]['child_frame_id'] != 'base_link':
+                found = joints.get(stamp(moving[0]['header']['stamp']))
+                if found and any(m['transforms'][0]['child_frame_id'] == 'base_link'
+                                 for m in _values(client, '/tf')):
+                    return message, found
+        return None
+    tf_joints, joint_state = client.wait_for(matched, 30.0, 'a /tf of a joint_states')
+    body = next(m for m in reversed(_values(client, '/tf'))
+                if m['transforms'][0]['child_frame_id'] == 'base_link')['transforms'][0]
+    assert body['header']['frame_id'] == 'odom'   # REP 105
+    edges = {t['child_frame_id']: t for m in (tf_joints, *_values(client, '/tf_static'))
+             for t in m['transforms']}
+    edges['base_link'] = body
+    tree = KinematicTree(urdf)
+    expected = tree.link_poses(dict(zip(joint_state['name'], joint_state['position'])))
+    body_position, body_rotation = _pose(body)
+    for side in SIDES:
+        for toe in TOES:
+            frame, position, rotation = toe_tip_frame(side, toe), np.zeros(3), Rotation.identity()
+            while frame != 'odom':   # compose child -> parent up the chain
+                step_position, step_rotation = _pose(edges[frame])
+                position = step_position + step_rotation.apply(position)
+                rotation = step_rotation * rotation
+                frame = edges[frame]['header']['frame_id']
+            want = body_position + body_rotation.apply(expected[toe_tip_frame(side, toe)][0])
+            assert np.max(np.abs(position - want)) < TIP_TOLERANCE_M, (side, toe)
+
+
 def test_every_topic_is_a_ros2msg_cdr_channel_and_the_services_are_offered(live):
     _, client = live
     channels = client.channels()
@@ -85,11 +135,13 @@ def test_a_swim_seen_live_then_cmd_vel_and_estop_from_foxglove(live, probe):
     for topic in ('/flipper/estimate', '/joint_states', '/mock/joint_states',
                   '/mock/odometry', '/robot_description'):
         client.send('subscribe', topic=topic)
-    client.send('subscribe', topic='/flipper/transforms', raw=True)
-    # The latched description reaches a client that subscribed after it was published.
+    for topic in ('/tf', '/tf_static'):   # decoded with Foxglove's own tf2_msgs definition
+        client.send('subscribe', topic=topic, definitions='msgs-common')
+    # The latched description and /tf_static reach a client that subscribed after them.
     description = client.wait_for(lambda: _values(client, '/robot_description'), 15.0,
                                   'the robot description')[0]['data']
     assert '<robot name="flipper_robot">' in description and 'mimic' in description
+    client.wait_for(lambda: _values(client, '/tf_static'), 15.0, 'the fixed joints')
 
     started = _call(client, '/flipper/start')
     assert started['value']['success'], started
@@ -109,8 +161,7 @@ def test_a_swim_seen_live_then_cmd_vel_and_estop_from_foxglove(live, probe):
     assert max(e['left']['thrust'] for e in estimates) > 0.0
     assert len({round(e['left']['spread_angle'], 3) for e in estimates}) > 1   # open and close
     assert {e['left']['frame_id'] for e in estimates} == {'left_flipper'}
-    client.wait_for(lambda: len(client.of('raw', '/flipper/transforms')) > 5, 15.0,
-                    'toe transforms while the joints move')
+    _check_toe_tips_against_the_kinematics(client, description)
     client.wait_for(lambda: _values(client, '/mock/odometry')
                     and _values(client, '/mock/odometry')[-1]['pose']['pose']['position']['x']
                     > 0.002, 30.0, 'the mock body to swim forward')

@@ -17,7 +17,8 @@ STOP_REQUESTED = threading.Event()
 # The node executables (= their module names here); tools keep Python's own Ctrl-C.
 NODE_CLASSES = {'mock_hardware': 'MockHardware', 'servo_driver': 'ServoDriver',
                 'gait_phase': 'GaitPhase', 'estimator': 'Estimator', 'recorder': 'Recorder',
-                'replay': 'Replay', 'foxglove_server': 'FoxgloveServer'}
+                'replay': 'Replay', 'foxglove_server': 'FoxgloveServer',
+                'state_publisher': 'StatePublisher'}
 NODES = tuple(NODE_CLASSES)
 
 

@@ -1,10 +1,10 @@
 """foxglove_server: the live view of the running graph in Foxglove (viewer/live_view.py).
 
 Every topic of the graph becomes a Foxglove channel (raw CDR, ros2msg schema), subscribed in
-ROS only while a client watches it. The robot description is published as
-robot_description (std_msgs/String, transient local, as robot_state_publisher does) and the
-toe transforms and membrane come from joint_states through the URDF's kinematics; the
-mock's odometry places the body in the world. Operators may publish cmd_vel and call the
+ROS only while a client watches it: robot_description, /tf and /tf_static from
+state_publisher and the mock are forwarded like any topic, as foxglove_bridge does. The
+membrane, which is not a rigid link, comes from joint_states through the URDF's kinematics
+(a Foxglove SceneUpdate). Operators may publish cmd_vel and estop_request and call the
 e-stop and gait services from Foxglove; everything else a client sends is refused.
 """
 
@@ -14,13 +14,11 @@ import sys
 import threading
 import time
 
-from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from flipper_control.bag.reader import message_class
@@ -108,13 +106,10 @@ class FoxgloveServer(Node):
         self.params = params = read_parameters(self, FoxgloveParameters)
         self._check(params)
         try:
-            urdf = urdf_file().read_text()
-            self.scene = RobotScene(urdf, lambda frame: robot_frame(self, frame))
+            self.scene = RobotScene(urdf_file().read_text(),
+                                    lambda frame: robot_frame(self, frame))
         except (OSError, DescriptionError) as error:
             raise ConfigurationError(f'robot description: {error}') from error
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.create_publisher(String, 'robot_description', latched).publish(String(data=urdf))
         self.client_publishers = {
             self.resolve_topic_name(topic): self.create_publisher(
                 message_class(CLIENT_TOPIC_TYPES[topic]), topic,
@@ -129,7 +124,7 @@ class FoxgloveServer(Node):
         self._skipped: set[str] = set()
         self._wake = self.create_guard_condition(self._sync_subscriptions)
         prefix = self.resolve_topic_name(SCENE_TOPIC)
-        self.scene_topics = {f'{prefix}/transforms', f'{prefix}/membrane'}
+        self.scene_topics = {f'{prefix}/membrane'}
         try:
             self.view = LiveView(
                 params.host, params.port, f'flipper_control {self.get_namespace()}',
@@ -227,12 +222,12 @@ class FoxgloveServer(Node):
                 self.view.forward(topic, data, arrival_ns(self, info))
 
     def _forward(self) -> None:
-        """Forward every watched topic, then the scene from the newest pose (the timer)."""
+        """Forward every watched topic, then the membrane from the newest joints (the timer)."""
         self._forward_topics(list(self.forwarding))
-        for subscription, on_message in self.scene_subscriptions:
-            taken = take_all(subscription)
+        if self.scene_subscriptions:
+            taken = take_all(self.scene_subscriptions[0])
             if taken:
-                on_message(taken[-1][0])   # the newest pose is the scene
+                self._on_joints(taken[-1][0])   # the newest pose is the scene
 
     def _unsubscribe(self, topic: str) -> None:
         subscription = self.forwarding.pop(topic, None)
@@ -241,13 +236,10 @@ class FoxgloveServer(Node):
 
     def _sync_scene(self, watched: bool) -> None:
         if watched and not self.scene_subscriptions:
-            self.scene_subscriptions = [
-                (self.side.create_subscription(kind, topic, lambda _: None, QUEUE_DEPTH),
-                 handler) for kind, topic, handler in (
-                    (JointState, 'joint_states', self._on_joints),
-                    (Odometry, 'mock/odometry', self._on_odometry))]
+            self.scene_subscriptions = [self.side.create_subscription(
+                JointState, 'joint_states', lambda _: None, QUEUE_DEPTH)]
         elif not watched:
-            for subscription, _ in self.scene_subscriptions:
+            for subscription in self.scene_subscriptions:
                 self.side.destroy_subscription(subscription)
             self.scene_subscriptions = []
 
@@ -258,13 +250,7 @@ class FoxgloveServer(Node):
         positions = joint_positions(message)
         self._last_scene = now
         stamp = self.get_clock().now().nanoseconds
-        self.view.transforms.log(self.scene.transforms(positions, stamp), log_time=stamp)
         self.view.membrane.log(self.scene.membrane(positions, stamp), log_time=stamp)
-
-    def _on_odometry(self, message: Odometry) -> None:
-        stamp = self.get_clock().now().nanoseconds
-        self.view.transforms.log(self.scene.body_transform(message.pose.pose, stamp),
-                                 log_time=stamp)
 
     # Foxglove -> graph (called on the SDK's threads).
     def _on_client_message(self, topic: str, type_name: str, data: bytes) -> None:

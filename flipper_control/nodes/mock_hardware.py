@@ -2,7 +2,8 @@
 
 Behind it, the simulated servo shafts, and a simulated body that they move: the stroke
 model's forces at the shafts' spread and swing rate, integrated by model/body.py (the body
-the prediction uses), published as mock/odometry (world -> base_link) for a pool rehearsal.
+the prediction uses), published as mock/odometry and on /tf (odom -> base_link, REP 105)
+for a pool rehearsal.
 """
 
 from dataclasses import dataclass
@@ -38,7 +39,8 @@ from flipper_control.nodes.common import (
     run_node,
 )
 from flipper_control.nodes.conversions import water_speed_from_msg
-from flipper_control.robot.description import BASE_FRAME, WORLD_FRAME
+from flipper_control.nodes.transforms import tf_message_class, TF_QOS, TF_TOPIC, transform_stamped
+from flipper_control.robot.description import BASE_FRAME, ODOM_FRAME
 from flipper_control.yaml_file import config_dir
 from flipper_interfaces_msgs.srv import InjectFault
 
@@ -115,12 +117,15 @@ class MockHardware(Node):
         self.body = SwimmingBody(geometry)
         self.water_speed = 0.0
         self.base_frame = robot_frame(self, BASE_FRAME)
+        self.odom_frame = robot_frame(self, ODOM_FRAME)
+        self.tf_message = tf_message_class()
         self._last_step: float | None = None
         self.lock = threading.Lock()
         self.port = PtyPort(port_or_mock_link(self, self.params.link_path))
         self._open_port()
         self.joint_pub = self.create_publisher(JointState, 'mock/joint_states', 10)
         self.odometry_pub = self.create_publisher(Odometry, 'mock/odometry', 10)
+        self.tf_pub = self.create_publisher(self.tf_message, TF_TOPIC, TF_QOS)
         self.create_subscription(Vector3Stamped, 'water_current', self._on_water, 10)
         self.create_timer(1.0 / self.params.publish_rate, self._publish)
         self.create_service(InjectFault, 'mock_hardware/inject_fault', self._inject_fault)
@@ -178,19 +183,22 @@ class MockHardware(Node):
         return self.body.step(dt, *forces, self.water_speed)
 
     def _reset_pose(self, request, response: Trigger.Response) -> Trigger.Response:
-        """Put the simulated body back at the world origin, at rest (a new pool run)."""
+        """Put the simulated body back at the odom origin, at rest (a new pool run)."""
         self.body.pose = BodyPose()
-        response.success, response.message = True, 'body at the world origin, at rest'
+        response.success, response.message = True, 'body at the odom origin, at rest'
         return response
 
     def _publish_odometry(self, stamp, pose: BodyPose) -> None:
         message = Odometry(child_frame_id=self.base_frame)
-        message.header.stamp, message.header.frame_id = stamp, WORLD_FRAME
+        message.header.stamp, message.header.frame_id = stamp, self.odom_frame
         position, orientation = message.pose.pose.position, message.pose.pose.orientation
         position.x, position.y = pose.x, pose.y
         orientation.z, orientation.w = math.sin(pose.yaw / 2), math.cos(pose.yaw / 2)
         message.twist.twist.linear.x, message.twist.twist.angular.z = pose.speed, pose.yaw_rate
         self.odometry_pub.publish(message)
+        self.tf_pub.publish(self.tf_message(transforms=[transform_stamped(
+            self.odom_frame, self.base_frame, (pose.x, pose.y, 0.0),
+            (0.0, 0.0, orientation.z, orientation.w), stamp)]))
 
     def _inject_fault(self, request: InjectFault.Request,
                       response: InjectFault.Response) -> InjectFault.Response:

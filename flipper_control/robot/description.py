@@ -27,7 +27,7 @@ from flipper_control.yaml_file import config_dir, package_share
 
 ROBOT_NAME = 'flipper_robot'
 BASE_FRAME = 'base_link'
-WORLD_FRAME = 'world'
+ODOM_FRAME = 'odom'   # REP 105: the body's drift-free-over-short-times parent frame
 MOVING_TOES = ('a', 'b', 'e', 'f')   # the order of model/kinematics.toe_angles
 TOES = ('a', 'b', 'c', 'e', 'f')
 # Visual sizes only (the model does not use them): the body box and the bone thickness.

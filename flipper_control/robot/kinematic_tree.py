@@ -135,6 +135,18 @@ class KinematicTree:
         return [Transform(j.parent, j.child, self._offsets[i], rotations[i])
                 for i, j in enumerate(self.joints)]
 
+    def fixed_transforms(self) -> list[Transform]:
+        """Return the fixed joints' transforms (what /tf_static carries, once)."""
+        return [t for t, j in zip(self.transforms({}), self.joints) if j.kind == 'fixed']
+
+    def moving_transforms(self, positions: Mapping[str, float]) -> list[Transform]:
+        """Return the moving joints named in positions and their mimics (what /tf carries).
+
+        robot_state_publisher's rule: a joint not in the message is not published.
+        """
+        return [t for t, j in zip(self.transforms(positions), self.joints)
+                if j.kind != 'fixed' and (j.mimic[0] if j.mimic else j.name) in positions]
+
     def link_poses(self, positions: Mapping[str, float]) -> dict[str, tuple[NDArray, Rotation]]:
         """Every link's position (m) and rotation in the root frame."""
         poses = {self.root: (np.zeros(3), Rotation.identity())}

@@ -83,6 +83,9 @@ def children(args: argparse.Namespace, run_dir: Path) -> list[Child]:
         Child('gait_phase', node_command('gait_phase', namespace, params)),
         Child('estimator', node_command('estimator', namespace, params)),
     ]
+    if args.state_publisher:   # for ROS tools (RViz2, tf2); not worth a swim either
+        result.append(Child('state_publisher', node_command('state_publisher', namespace,
+                                                            params), optional=True))
     if args.record:
         result.append(Child('recorder', node_command('recorder', namespace, None,
                                                      f'output:={run_dir / "bag"}'),
@@ -121,7 +124,8 @@ class Supervisor:
 
     # The driver stops with the gait: once it takes the signal it takes no command, parks,
     # then stops pulses. The mock goes last, after it has shown the parked pose.
-    STOP_ORDER = (('foxglove_server', 'gait_phase', 'estimator', 'recorder', 'servo_driver'),
+    STOP_ORDER = (('foxglove_server', 'gait_phase', 'estimator', 'state_publisher', 'recorder',
+                   'servo_driver'),
                   ('mock_hardware',))
 
     def __init__(self, members: list[Child], log_dir: Path) -> None:
@@ -252,6 +256,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--foxglove-port', type=int, default=FOXGLOVE_DEFAULT_PORT,
                         metavar='PORT', help=f'its port (default {FOXGLOVE_DEFAULT_PORT}; 0 = '
                         'any free port, printed once it serves)')
+    parser.add_argument('--no-state-publisher', dest='state_publisher', action='store_false',
+                        help='do not start state_publisher (robot_description, /tf, '
+                             '/tf_static for ROS tools)')
     parser.add_argument('--no-foxglove', dest='foxglove', action='store_false',
                         help='do not start the Foxglove live view (foxglove_server)')
     parser.add_argument('--deadman', action=argparse.BooleanOptionalAction,

@@ -140,9 +140,9 @@ class _Transforms:
         return self.scenes[prefix]
 
     def of(self, decoded, stamp_ns: int):
-        if hasattr(decoded, 'child_frame_id'):   # nav_msgs/Odometry: world -> base_link
-            return self._scene(decoded.child_frame_id).body_transform(decoded.pose.pose,
-                                                                      stamp_ns)
+        if hasattr(decoded, 'child_frame_id'):   # nav_msgs/Odometry: odom -> base_link
+            return self._scene(decoded.child_frame_id).body_transform(
+                decoded.header.frame_id, decoded.pose.pose, stamp_ns)
         return self._scene(decoded.header.frame_id).transforms(joint_positions(decoded),
                                                                 stamp_ns)
 
@@ -150,9 +150,9 @@ class _Transforms:
 def foxglove_copy(path: str, out: str) -> int:
     """Copy a bag into one MCAP for Foxglove, adding the toe and body transforms it lacks.
 
-    Recorded bags carry the ROS topics; the live view's transforms are Foxglove-only, so
-    they are computed here from joint_states (and the mock's odometry) with the URDF's
-    kinematics, as foxglove_server does live; robot_description is added if missing.
+    A bag with /tf has its transforms already. For one recorded before state_publisher
+    (no /tf), they are computed here from joint_states (and the mock's odometry) with the
+    URDF's kinematics, as Foxglove FrameTransforms; robot_description is added if missing.
     """
     from rclpy.serialization import deserialize_message, serialize_message
     from std_msgs.msg import String
@@ -162,8 +162,9 @@ def foxglove_copy(path: str, out: str) -> int:
     reader = BagReader(path)
     topics = reader.topics()
     urdf = urdf_file().read_text()
-    sources = {source: target for source, target in _scene_topics(topics).items()
-               if target not in topics}
+    sources = {} if '/tf' in topics else {   # a bag from before /tf: computed here
+        source: target for source, target in _scene_topics(topics).items()
+        if target not in topics}
     if not Path(out).parent.is_dir():
         raise BagError(f'{out}: folder {Path(out).parent} does not exist')
     context, transforms = foxglove.Context(), _Transforms(urdf)

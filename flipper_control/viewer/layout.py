@@ -1,8 +1,8 @@
 """foxglove/flipper_layout.json, built with the Foxglove SDK's typed layout classes.
 
 One layout for the live view and for a recorded bag: both carry the same topics. The 3D
-panel shows the URDF from robot_description placed by flipper/transforms (and the body in
-the world by the mock's odometry), with the membrane; plots show spread, area, thrust and
+panel shows the URDF from robot_description placed by /tf and /tf_static (the body in
+odom by the mock's odom -> base_link), with the membrane; plots show spread, area, thrust and
 drag per side (commanded and measured estimates), the gait phase, the driver's
 diagnostics, a teleop pad on cmd_vel and the e-stop buttons. Regenerate with
 `python -m flipper_control.viewer.layout --out foxglove/flipper_layout.json`; a test checks
@@ -16,7 +16,7 @@ import sys
 
 import foxglove.layouts as fl
 
-from flipper_control.robot.description import BASE_FRAME, WORLD_FRAME
+from flipper_control.robot.description import BASE_FRAME, ODOM_FRAME
 from flipper_control.yaml_file import package_share
 
 ESTIMATE = '/flipper/estimate'
@@ -49,8 +49,8 @@ def _forces_plot() -> fl.PlotPanel:
 
 def _three_dee() -> fl.ThreeDeePanel:
     return fl.ThreeDeePanel(title='robot', config=fl.ThreeDeeConfig(
-        follow_tf=BASE_FRAME, fixed_frame=WORLD_FRAME,
-        layers={'grid': fl.BaseRendererGridLayerSettings(frame_id=WORLD_FRAME, size=2.0),
+        follow_tf=BASE_FRAME, fixed_frame=ODOM_FRAME,
+        layers={'grid': fl.BaseRendererGridLayerSettings(frame_id=ODOM_FRAME, size=2.0),
                 'urdf': fl.BaseRendererUrdfLayerSettings(
                     label='flipper_robot', source_type='topic', topic='/robot_description',
                     control_mode='transforms')},

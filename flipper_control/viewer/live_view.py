@@ -14,7 +14,7 @@ import threading
 
 import foxglove
 from foxglove import Channel, MessageSchema, Schema, Service, ServiceSchema
-from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
+from foxglove.channels import SceneUpdateChannel
 from foxglove.websocket import Capability, ServerListener, StatusLevel
 
 from flipper_control.bag.definitions import full_definition, service_definitions
@@ -94,7 +94,6 @@ class LiveView:
             raise LiveViewError(f'cannot serve Foxglove on {host}:{port}: {error}') from None
         self.host = host
         self.offered: set[str] = set()
-        self.transforms = FrameTransformsChannel(f'{scene_prefix}/transforms')
         self.membrane = SceneUpdateChannel(f'{scene_prefix}/membrane')
 
     @property
@@ -212,5 +211,5 @@ class LiveView:
 
     def stop(self) -> None:
         self.server.stop()
-        for channel in list(self._channels.values()) + [self.transforms, self.membrane]:
+        for channel in [*self._channels.values(), self.membrane]:
             channel.close()

@@ -1,9 +1,10 @@
 """The robot in Foxglove's schemas: the URDF's transforms and the membrane between the toes.
 
-Foxglove's 3D panel draws the URDF from robot_description and places its links by frame
-transforms; here they come from the joint angles through robot/kinematic_tree (what
-robot_state_publisher would send on /tf). The membrane is not a rigid link, so it is drawn
-as triangles between the toe pivot and neighbouring toe tips, one list per flipper.
+Foxglove's 3D panel draws the URDF from robot_description and places its links by /tf
+(state_publisher, live). The transforms here are for bags recorded before /tf
+(flipper_bag foxglove): from the joint angles through robot/kinematic_tree. The membrane
+is not a rigid link, so it is drawn as triangles between the toe pivot and neighbouring
+toe tips, one list per flipper.
 """
 
 from collections.abc import Mapping
@@ -28,7 +29,6 @@ from flipper_control.robot.description import (
     flipper_frame,
     toe_tip_frame,
     TOES,
-    WORLD_FRAME,
 )
 from flipper_control.robot.kinematic_tree import KinematicTree
 
@@ -64,11 +64,11 @@ class RobotScene:
             _transform(self.frame_id(t.parent), self.frame_id(t.child), t.translation,
                        t.rotation, stamp) for t in self.tree.transforms(positions)])
 
-    def body_transform(self, pose, stamp_ns: int) -> FrameTransforms:
-        """Return world -> base_link from a geometry_msgs/Pose (the mock's odometry)."""
+    def body_transform(self, parent: str, pose, stamp_ns: int) -> FrameTransforms:
+        """Return parent (odom) -> base_link from a geometry_msgs/Pose (the mock's odometry)."""
         p, q = pose.position, pose.orientation
         return FrameTransforms(transforms=[_transform(
-            WORLD_FRAME, self.frame_id(BASE_FRAME), (p.x, p.y, p.z), (q.x, q.y, q.z, q.w),
+            parent, self.frame_id(BASE_FRAME), (p.x, p.y, p.z), (q.x, q.y, q.z, q.w),
             timestamp(stamp_ns))])
 
     def membrane(self, positions: Mapping[str, float], stamp_ns: int) -> SceneUpdate:

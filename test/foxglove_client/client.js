@@ -6,7 +6,9 @@
 // stdout: one JSON object per line (serverInfo, channels, services, message, response, error)
 // stdin:  one JSON command per line:
 //   {"op": "subscribe", "topic": "/joint_states"}       (decoded: cdr / ros2msg channels)
-//   {"op": "subscribe", "topic": "/flipper/transforms", "raw": true}   (sizes only)
+//   {"op": "subscribe", "topic": "/tf", "definitions": "msgs-common"}   (decoded with
+//    Foxglove's own definitions of the type, @foxglove/rosmsg-msgs-common, not the channel's)
+//   {"op": "subscribe", "topic": "/flipper/membrane", "raw": true}   (sizes only)
 //   {"op": "publish", "topic": "/cmd_vel", "schemaName": "geometry_msgs/msg/Twist",
 //    "definition": "<ros2msg text>", "value": {...}}
 //   {"op": "call", "service": "/estop", "request": {}}
@@ -16,6 +18,7 @@
 const { FoxgloveClient } = require('@foxglove/ws-protocol');
 const { parse } = require('@foxglove/rosmsg');
 const { MessageReader, MessageWriter } = require('@foxglove/rosmsg2-serialization');
+const { ros2jazzy } = require('@foxglove/rosmsg-msgs-common');
 const WebSocket = require('ws');
 const readline = require('readline');
 
@@ -30,6 +33,22 @@ function emit(event) {
   process.stdout.write(JSON.stringify(event, (key, value) =>
     typeof value === 'bigint' ? Number(value)
       : ArrayBuffer.isView(value) ? Array.from(value) : value) + '\n');
+}
+
+// The definitions Foxglove itself ships for a type (not the server's schema): the root
+// type first, then every type it uses.
+function commonDefinitions(schemaName) {
+  const wanted = [schemaName.replace('/msg/', '/')];
+  const found = [];
+  while (wanted.length) {
+    const name = wanted.shift();
+    if (found.some((d) => d.name === name)) continue;
+    const definition = ros2jazzy[name];
+    if (!definition) throw new Error(`@foxglove/rosmsg-msgs-common has no ${name}`);
+    found.push(definition);
+    wanted.push(...definition.definitions.filter((f) => f.isComplex).map((f) => f.type));
+  }
+  return found;
 }
 
 function codecFor(definitionText) {
@@ -103,7 +122,7 @@ client.on('error', (error) => emit({ event: 'error', message: String(error.messa
 client.on('close', () => { emit({ event: 'closed' }); process.exit(0); });
 
 const commands = {
-  subscribe({ topic, raw }) {
+  subscribe({ topic, raw, definitions }) {
     const channel = channels.get(topic);
     if (!channel) return emit({ event: 'error', message: `no channel ${topic}` });
     if (raw) {
@@ -113,8 +132,15 @@ const commands = {
     if (channel.encoding !== 'cdr' || channel.schemaEncoding !== 'ros2msg') {
       return emit({ event: 'error', message: `${topic} is ${channel.encoding}/${channel.schemaEncoding}` });
     }
+    let reader;
+    try {
+      reader = definitions === 'msgs-common' ? new MessageReader(commonDefinitions(channel.schemaName))
+        : codecFor(channel.schema).reader;
+    } catch (error) {
+      return emit({ event: 'error', message: `${topic}: ${error.message}` });
+    }
     const id = client.subscribe(channel.id);
-    readers.set(id, { topic, reader: codecFor(channel.schema).reader });
+    readers.set(id, { topic, reader });
     emit({ event: 'subscribed', topic });
   },
   publish({ topic, schemaName, definition, value }) {
