@@ -38,6 +38,10 @@
     geometry_file: ''               # '' = config/flipper_geometry.yaml of the package
     exact_model: false              # true: the exact model per message (0.5 ms), not its table (11 us)
 
+/**/state_publisher:
+  ros__parameters:
+    publish_frequency: 20.0         # /tf at most this often (Hz), as robot_state_publisher
+
 /**/foxglove_server:
   ros__parameters:
     host: 127.0.0.1                 # 0.0.0.0 opens the view (and its e-stop and cmd_vel) to the network

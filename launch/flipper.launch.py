@@ -3,9 +3,12 @@
 Mirrors bringup: mock_hardware (unless port:=<a real Maestro>), servo_driver as a
 LifecycleNode whose configure and activate transitions launch_ros drives (configure is
 retried every second until the port answers, as bringup's autostart does), gait_phase,
-estimator and foxglove_server (unless foxglove:=false; on a full install foxglove_bridge
-may serve instead), all under one namespace with one params file (its /**/ keys apply
-under any namespace).
+estimator, a state publisher (ours, or robot_state_publisher with our URDF:
+state_publisher:=robot_state_publisher), the recorder on request (record:=true) and
+foxglove_server (unless foxglove:=false; on a full install foxglove_bridge may serve
+instead), all under one namespace with one params file (its /**/ keys apply under any
+namespace). Arguments are compared as substitutions, never pasted into an expression, so
+any port string works.
 
   ros2 launch flipper_control flipper.launch.py namespace:=robot1 port:=/dev/ttyACM0
 """
@@ -13,10 +16,16 @@ under any namespace).
 import os
 
 from ament_index_python.packages import get_package_share_directory
-from launch.actions import DeclareLaunchArgument, EmitEvent, RegisterEventHandler, TimerAction
+from launch.actions import (
+    DeclareLaunchArgument,
+    EmitEvent,
+    OpaqueFunction,
+    RegisterEventHandler,
+    TimerAction,
+)
 from launch.conditions import IfCondition
 from launch.events import matches_action
-from launch.substitutions import LaunchConfiguration, PythonExpression
+from launch.substitutions import EqualsSubstitution, LaunchConfiguration
 from launch_ros.actions import LifecycleNode, Node
 from launch_ros.event_handlers import OnStateTransition
 from launch_ros.events.lifecycle import ChangeState
@@ -24,11 +33,14 @@ from launch_ros.parameter_descriptions import ParameterValue
 from lifecycle_msgs.msg import Transition
 
 from flipper_control.hardware.pty_port import MOCK_LINK
+from flipper_control.namespace import frame_id
 from launch import LaunchDescription
 
 PACKAGE = 'flipper_control'
 PARAMS_FILE = 'flipper_params.yaml'
 CONFIGURE_RETRY_S = 1.0   # as servo_driver's AUTOSTART_RETRY_S
+STATE_PUBLISHERS = ('ours', 'robot_state_publisher')
+URDF = ('urdf', 'flipper_robot.urdf')
 
 
 def _arguments() -> list[DeclareLaunchArgument]:
@@ -44,7 +56,30 @@ def _arguments() -> list[DeclareLaunchArgument]:
                               description='take time from /clock (replay with clock:=true)'),
         DeclareLaunchArgument('foxglove', default_value='true', description=(
             'start foxglove_server, the live view (its host and port: the params file)')),
+        DeclareLaunchArgument('state_publisher', default_value='ours', choices=STATE_PUBLISHERS,
+                              description=('robot_description, /tf and /tf_static: ours, or '
+                                           'robot_state_publisher (ros/robot_state_publisher)')),
+        DeclareLaunchArgument('record', default_value='false',
+                              description='record every topic (the recorder node)'),
+        DeclareLaunchArgument('bag', default_value='', description=(
+            "the recorder's bag folder; '' = rosbag2_<date>-<time> in the working folder")),
     ]
+
+
+def _state_publisher(context) -> list[Node]:
+    """Our state_publisher, or robot_state_publisher with our URDF and our frame prefix."""
+    namespace = LaunchConfiguration('namespace').perform(context)
+    sim_time = LaunchConfiguration('use_sim_time').perform(context) == 'true'
+    if LaunchConfiguration('state_publisher').perform(context) == 'ours':
+        return [Node(package=PACKAGE, executable='state_publisher', name='state_publisher',
+                     namespace=namespace, parameters=[LaunchConfiguration('params_file'),
+                                                      {'use_sim_time': sim_time}])]
+    urdf = os.path.join(get_package_share_directory(PACKAGE), *URDF)
+    with open(urdf) as description:
+        return [Node(package='robot_state_publisher', executable='robot_state_publisher',
+                     name='robot_state_publisher', namespace=namespace, parameters=[{
+                         'robot_description': ParameterValue(description.read(), value_type=str),
+                         'frame_prefix': frame_id(namespace, ''), 'use_sim_time': sim_time}])]
 
 
 def _transition(driver: LifecycleNode, transition_id: int) -> EmitEvent:
@@ -61,7 +96,7 @@ def generate_launch_description() -> LaunchDescription:
     namespace, port = LaunchConfiguration('namespace'), LaunchConfiguration('port')
     sim_time = ParameterValue(LaunchConfiguration('use_sim_time'), value_type=bool)
     params = [LaunchConfiguration('params_file'), {'use_sim_time': sim_time}]
-    use_mock = PythonExpression(["'", port, "' == ''"])
+    use_mock = EqualsSubstitution(port, '')
     driver = LifecycleNode(package=PACKAGE, executable='servo_driver', name='servo_driver',
                            namespace=namespace, output='screen',
                            parameters=[*params, {'port': port, 'autostart': False}])
@@ -74,6 +109,10 @@ def generate_launch_description() -> LaunchDescription:
              parameters=params),
         Node(package=PACKAGE, executable='estimator', name='estimator', namespace=namespace,
              parameters=params),
+        OpaqueFunction(function=_state_publisher),
+        Node(package=PACKAGE, executable='recorder', name='recorder', namespace=namespace,
+             parameters=[{'output': LaunchConfiguration('bag'), 'use_sim_time': sim_time}],
+             condition=IfCondition(LaunchConfiguration('record'))),
         Node(package=PACKAGE, executable='foxglove_server', name='foxglove_server',
              namespace=namespace, parameters=params,
              condition=IfCondition(LaunchConfiguration('foxglove'))),

@@ -23,11 +23,33 @@ def test_launch_file_compiles(tmp_path):
     py_compile.compile(str(LAUNCH), cfile=str(tmp_path / 'launch.pyc'), doraise=True)
 
 
+# robot_state_publisher's parameters at its jazzy release (ros/robot_state_publisher 3.3.3,
+# src/robot_state_publisher.cpp: declare_parameter), and every node's use_sim_time.
+RSP_PARAMETERS = {'robot_description', 'publish_frequency', 'frame_prefix', 'ignore_timestamp',
+                  'use_sim_time'}
+
+
 def test_launch_file_names_existing_executables_and_bringup_set():
-    executables = _keyword_strings('executable')
-    assert set(executables) <= set(declared_executables())
-    assert set(executables) == {'mock_hardware', 'servo_driver', 'gait_phase', 'estimator',
-                                'foxglove_server'}
+    executables = set(_keyword_strings('executable')) - {'robot_state_publisher'}
+    assert executables <= set(declared_executables())
+    assert executables == {'mock_hardware', 'servo_driver', 'gait_phase', 'estimator',
+                           'state_publisher', 'recorder', 'foxglove_server'}
+
+
+def test_robot_state_publisher_gets_only_parameters_it_declares():
+    (call,) = [c for c in _calls('Node') if 'robot_state_publisher' in _keywords(c)]
+    parameters = next(kw.value for kw in call.keywords if kw.arg == 'parameters')
+    assert {ast.literal_eval(key) for key in parameters.elts[0].keys} <= RSP_PARAMETERS
+
+
+def test_no_argument_is_pasted_into_an_expression():
+    # PythonExpression(["'", port, "' == ''"]) broke on a port string with a quote in it.
+    assert not _calls('PythonExpression')
+    assert _calls('EqualsSubstitution')
+
+
+def _keywords(call: ast.Call) -> set[str]:
+    return {kw.value.value for kw in call.keywords if isinstance(kw.value, ast.Constant)}
 
 
 def test_launch_file_uses_the_installed_params_file_with_every_node_section():
@@ -39,7 +61,9 @@ def test_launch_file_uses_the_installed_params_file_with_every_node_section():
     params = ROOT / 'config' / constants['PARAMS_FILE']
     sections = yaml.safe_load(params.read_text())
     assert all(key.startswith('/**/') for key in sections)   # any namespace
-    assert set(_keyword_strings('executable')) <= {key[len('/**/'):] for key in sections}
+    # The recorder takes its own arguments; robot_state_publisher is not ours.
+    assert set(_keyword_strings('executable')) - {'recorder', 'robot_state_publisher'} <= {
+        key[len('/**/'):] for key in sections}
 
 
 def _calls(name: str) -> list[ast.Call]:
@@ -50,12 +74,13 @@ def _calls(name: str) -> list[ast.Call]:
 
 def test_launch_file_declares_the_arguments_users_set():
     declared = {call.args[0].value for call in _calls('DeclareLaunchArgument')}
-    assert declared == {'namespace', 'port', 'params_file', 'use_sim_time', 'foxglove'}
+    assert declared == {'namespace', 'port', 'params_file', 'use_sim_time', 'foxglove',
+                        'state_publisher', 'record', 'bag'}
 
 
 def test_every_node_runs_in_the_namespace_argument_and_the_driver_is_a_lifecycle_node():
     nodes = _calls('Node') + _calls('LifecycleNode')
-    assert len(nodes) == 5
+    assert len(nodes) == 8
     for call in nodes:
         namespace = next(kw.value for kw in call.keywords if kw.arg == 'namespace')
         assert ast.unparse(namespace) == 'namespace'

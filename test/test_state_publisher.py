@@ -78,7 +78,8 @@ def test_a_malformed_joint_states_is_counted_and_the_node_keeps_publishing(graph
     bad.publish(JointState(name=list(JOINTS), position=[0.0]))
     graph.wait_until(lambda: publisher.rejected >= 1 or bad.publish(
         JointState(name=list(JOINTS), position=[0.0])), 10.0, 'the malformed message counted')
-    assert 'joint_states ignored: 4 names but 1 positions' in graph.log_text()
+    graph.wait_until(lambda: 'joint_states ignored: 4 names but 1 positions' in
+                     graph.log_text(), 10.0, 'the rejection logged')
     message = JointState(name=list(JOINTS), position=[0.1] * len(JOINTS))
     graph.wait_until(lambda: good.publish(message) or any(
         t.child_frame_id == 'malformed/left_limb' for m in dynamic for t in m.transforms),

@@ -187,7 +187,7 @@ def test_sigkill_of_bringup_stops_every_node_and_the_driver_parks(ros_node, tmp_
         spin_until(ros_node, lambda: swimmer.mock and abs(
             swimmer.mock[-1][1]['left_spread_servo'] - 1.0) < 0.02, 10.0, 'the held pose')
         children = _children(process.process.pid)
-        assert len(children) == 4, children   # driver, gait, estimator, foxglove_server
+        assert len(children) == 5, children   # driver, gait, estimator, state_publisher, foxglove
         process.process.kill()
         spin_until(ros_node, lambda: not any(_alive(pid) for pid in children), 10.0,
                    'every child of the killed bringup to exit')
