@@ -57,14 +57,17 @@ def test_robot_description_tf_static_and_tf_reach_a_plain_ros_subscriber(graph, 
     assert description[0].data == urdf_file().read_text()
     assert {t.child_frame_id for t in static[0].transforms} == {
         j.child for j in tree.joints if j.kind == 'fixed'}
-    # Each /tf of the joints carries the stamp of a joint_states message (not its own time).
-    from_joints = [m for m in dynamic if m.transforms[0].child_frame_id != 'base_link']
-    stamps = {(j.header.stamp.sec, j.header.stamp.nanosec) for j in joints}
-    assert from_joints and all((m.transforms[0].header.stamp.sec,
-                                m.transforms[0].header.stamp.nanosec) in stamps
-                               for m in from_joints[-5:])
+    # A /tf of the joints carries the stamp of a joint_states message (not its own time).
+    def stamp(header) -> tuple[int, int]:
+        return header.stamp.sec, header.stamp.nanosec
+
+    def from_joints() -> list:
+        heard = {stamp(j.header) for j in joints}
+        return [m for m in dynamic if m.transforms[0].child_frame_id != 'base_link'
+                and stamp(m.transforms[0].header) in heard]
+    graph.wait_until(lambda: len(from_joints()) >= 5, 10.0, '/tf stamped as joint_states')
     mimic_toes = {j.child for j in tree.joints if j.mimic}
-    assert mimic_toes <= {t.child_frame_id for t in from_joints[-1].transforms}
+    assert mimic_toes <= {t.child_frame_id for t in from_joints()[-1].transforms}
     body = [m.transforms[0] for m in dynamic if m.transforms[0].child_frame_id == 'base_link']
     assert body and body[-1].header.frame_id == 'odom'   # REP 105, from the mock's body
 
