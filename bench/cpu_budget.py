@@ -2,10 +2,12 @@
 
 Run: source scripts/env.sh && python bench/cpu_budget.py [--seconds 30] [--rate 50]
      [--no-record] [--no-foxglove] [--no-client] [--stress N] [--baseline REF]
-Starts bringup (mock, servo_driver, gait_phase, estimator, recorder, foxglove_server) with
+Starts bringup (mock, servo_driver, gait_phase, estimator, state_publisher, recorder,
+foxglove_server) with
 a continuous swim (flipper/start) at --rate Hz, one Foxglove client streaming (Foxglove's own,
 test/foxglove_client) unless --no-client, waits 3 s, then samples /proc for bringup and
-every child over --seconds: CPU in % of one core (user + system), voluntary context
+every child over --seconds, with the unit (bench/reference_node.py, a bare 50 Hz rclpy
+node run beside them): CPU in % of one core and in units (user + system), voluntary context
 switches per second over all threads (wakeups) and RSS; then the driver's command latency
 p50 / p99 / max from its diagnostics. The same run measures the baseline REF (default: the
 commit this round started from) checked out into a temporary worktree, with this install's
@@ -33,6 +35,7 @@ from foxglove_peer import FoxgloveClient  # noqa: E402
 TICK = os.sysconf('SC_CLK_TCK')
 BASELINE_REF = 'aa09e70'   # main when this round started (before the live view and the budget)
 ROBOT_SIDE = ('servo_driver', 'gait_phase', 'estimator', 'recorder')
+REFERENCE = 'reference'   # bench/reference_node.py: the CPU unit, measured in the same window
 STREAMED = ('/joint_states', '/flipper/estimate', '/flipper/command', '/diagnostics')
 
 
@@ -96,9 +99,8 @@ def _client(folder: Path):
         return None
     client = FoxgloveClient(addresses[0].read_text().splitlines()[0])
     client.wait_for(lambda: set(STREAMED) <= client.channels().keys(), 30.0, 'channels')
-    for topic in STREAMED:
+    for topic in (*STREAMED, '/tf', '/flipper/membrane'):
         client.send('subscribe', topic=topic, raw=True)
-    client.send('subscribe', topic='/flipper/transforms', raw=True)
     return client
 
 
@@ -106,6 +108,8 @@ def measure(tree: Path, parent: Path, args) -> dict:
     """Run the set from a tree; return per-process figures and the driver's latency."""
     folder = Path(tempfile.mkdtemp(prefix=f'{tree.name}_', dir=parent))   # this run's own
     bringup = start_set(tree, folder, args)
+    reference = subprocess.Popen([sys.executable, str(ROOT / 'bench' / 'reference_node.py')],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     client = None
     try:
         subprocess.run(['flipperctl', '--timeout', '60', 'start'], check=True,
@@ -113,7 +117,7 @@ def measure(tree: Path, parent: Path, args) -> dict:
         if args.foxglove and args.client:
             client = _client(folder)
         time.sleep(3.0)
-        pids = descendants(bringup.pid)
+        pids = {**descendants(bringup.pid), REFERENCE: reference.pid}
         before = {name: sample(pid) for name, pid in pids.items()}
         start = time.monotonic()
         time.sleep(args.seconds)
@@ -125,7 +129,9 @@ def measure(tree: Path, parent: Path, args) -> dict:
         if client is not None:
             client.close()
         bringup.send_signal(signal.SIGINT)
+        reference.send_signal(signal.SIGINT)
         bringup.wait(30)
+        reference.wait(30)
     figures = {name: ((after[name][0] - before[name][0]) / elapsed * 100,
                       (after[name][1] - before[name][1]) / elapsed, after[name][2] / 1024)
                for name in pids}
@@ -136,11 +142,13 @@ def measure(tree: Path, parent: Path, args) -> dict:
 
 def report(title: str, result: dict, baseline: dict | None) -> None:
     print(title)
-    print(f'  {"process":>16} {"cpu %":>6} {"wakeups/s":>9} {"rss MB":>7}'
+    print(f'  {"process":>16} {"cpu %":>6} {"units":>6} {"wakeups/s":>9} {"rss MB":>7}'
           + (f' {"baseline %":>10} {"ratio":>6}' if baseline else ''))
-    processes = result['processes']
+    processes = dict(result['processes'])
+    unit = processes.pop(REFERENCE)[0]
+    print(f'  {"1 unit":>16} {unit:>6.1f} {1:>6.2f}   (a bare rclpy node: 50 Hz timer, Float64)')
     for name, (cpu, wakeups, rss) in processes.items():
-        line = f'  {name:>16} {cpu:>6.1f} {wakeups:>9.0f} {rss:>7.1f}'
+        line = f'  {name:>16} {cpu:>6.1f} {cpu / unit:>6.2f} {wakeups:>9.0f} {rss:>7.1f}'
         if baseline and name in baseline['processes']:
             old = baseline['processes'][name][0]
             line += f' {old:>10.1f} {cpu / old if old else float("nan"):>6.2f}'
@@ -149,9 +157,10 @@ def report(title: str, result: dict, baseline: dict | None) -> None:
                                                       (*ROBOT_SIDE, 'foxglove_server')),
                          ('all', tuple(processes))):
         total = sum(processes[n][0] for n in names if n in processes)
-        line = f'  {label:>28}: {total:5.1f} %'
+        line = f'  {label:>28}: {total:5.1f} % = {total / unit:4.2f} units'
         if baseline:
-            old = sum(baseline['processes'][n][0] for n in names if n in baseline['processes'])
+            old = sum(baseline['processes'][n][0] for n in names
+                      if n in baseline['processes'] and n != REFERENCE)
             line += f'  (baseline {old:5.1f} %, ratio {total / old if old else float("nan"):.2f})'
         print(line)
     print(f'  driver command latency: {result["latency"]}')
