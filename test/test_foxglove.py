@@ -238,6 +238,62 @@ def test_estops_published_on_estop_request_all_reach_the_driver_during_a_call_bu
     assert _call(client, '/reset_estop')['value']['success']
 
 
+def _parameters(client: FoxgloveClient, op: str, **fields) -> dict:
+    """Send getParameters or setParameters; return the values the server answered with."""
+    request = str(len(client.of('parameterValues')) + len(client.events))
+    client.send(op, id=request, **fields)
+    return client.wait_for(lambda: next((e['parameters'] for e in client.of('parameterValues')
+                                         if e['id'] == request), None), 15.0, f'{op} answered')
+
+
+def test_the_parameters_panel_goes_through_each_nodes_own_validation(live):
+    _, client = live
+    assert 'parameters' in client.of('serverInfo')[0]['capabilities']
+    everything = _parameters(client, 'getParameters', names=[])
+    assert {'/servo_driver.command_timeout_s', '/gait_phase.default_preset',
+            '/estimator.take_period_s'} <= everything.keys()
+    timeout = everything['/servo_driver.command_timeout_s']
+    # A safety parameter is read-only on the robot: the node refuses, the value stays.
+    statuses = len(client.of('status'))
+    assert _parameters(client, 'setParameters', parameters={
+        '/servo_driver.command_timeout_s': 10.0}) == {'/servo_driver.command_timeout_s': timeout}
+    client.wait_for(lambda: any('command_timeout_s' in s['message'] and 'read-only' in
+                                s['message'] for s in client.of('status')[statuses:]),
+                    10.0, "the node's reason")
+    # A settable one: accepted and in effect; a bad value refused with the node's reason.
+    preset = '/gait_phase.default_preset'
+    assert _parameters(client, 'setParameters', parameters={preset: 'forward_155'}) == {
+        preset: 'forward_155'}
+    assert _parameters(client, 'getParameters', names=[preset]) == {preset: 'forward_155'}
+    statuses = len(client.of('status'))
+    assert _parameters(client, 'setParameters', parameters={preset: 'no_such_gait'}) == {
+        preset: 'forward_155'}
+    client.wait_for(lambda: any(preset in s['message'] and 'no_such_gait' in s['message']
+                                for s in client.of('status')[statuses:]), 10.0, 'the reason')
+    assert _parameters(client, 'setParameters', parameters={preset: 'forward_85'}) == {
+        preset: 'forward_85'}
+
+
+def test_with_sim_time_a_client_gets_the_replayed_bags_time(graph, probe, tmp_path):
+    from bag_helpers import estimate_bag  # estimates at 500 Hz from t = 1 s to 5 s
+    bag = estimate_bag(tmp_path / 'bag', 2000)
+    graph.start('foxglove_server', '-p', 'use_sim_time:=true', '-p', 'port:=0', '-p',
+                f'address_file:={tmp_path / "address"}', '-p', 'services:=[estop]',
+                namespace='sim_time')
+    graph.start('replay', '-p', f'bag:={bag}', '-p', 'loop:=true', '-p', 'delay_s:=0.0',
+                namespace='sim_time')
+    client = FoxgloveClient(wait_for(lambda: (tmp_path / 'address').exists() and (
+        tmp_path / 'address').read_text().splitlines()[0], 30.0, 'the sim-time server'))
+    try:
+        assert 'time' in client.wait_for(lambda: client.of('serverInfo'), 15.0,
+                                         'serverInfo')[0]['capabilities']
+        times = client.wait_for(lambda: len(client.of('time')) > 20 and client.of('time'),
+                                30.0, 'the bag time')
+        assert all(1_000_000_000 <= int(t['ns']) <= 5_000_000_000 for t in times)
+    finally:
+        client.close()
+
+
 def test_a_hostile_client_is_refused_and_counted_and_the_server_keeps_serving(live, probe):
     graph, client = live
     client.send('publish', topic='/flipper/command', schemaName='geometry_msgs/msg/Twist',

@@ -4,8 +4,10 @@ Every topic of the graph becomes a Foxglove channel (raw CDR, ros2msg schema), s
 ROS only while a client watches it: robot_description, /tf and /tf_static from
 state_publisher and the mock are forwarded like any topic, as foxglove_bridge does. The
 membrane, which is not a rigid link, comes from joint_states through the URDF's kinematics
-(a Foxglove SceneUpdate). Operators may publish cmd_vel and estop_request and call the
-e-stop and gait services from Foxglove; everything else a client sends is refused.
+(a Foxglove SceneUpdate). Operators may publish cmd_vel and estop_request, call the
+e-stop and gait services, and read and set the namespace's parameters through each node's
+own services; with use_sim_time the server gives clients the /clock time. Everything else
+a client sends is refused.
 """
 
 from dataclasses import dataclass
@@ -14,10 +16,12 @@ import sys
 import threading
 import time
 
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock as NodeClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -36,6 +40,7 @@ from flipper_control.nodes.common import (
     run_node,
     take_all,
 )
+from flipper_control.nodes.remote_parameters import RemoteParameters
 from flipper_control.robot.description import urdf_file
 from flipper_control.robot.errors import DescriptionError
 
@@ -125,18 +130,24 @@ class FoxgloveServer(Node):
         self._wake = self.create_guard_condition(self._sync_subscriptions)
         prefix = self.resolve_topic_name(SCENE_TOPIC)
         self.scene_topics = {f'{prefix}/membrane'}
+        self.remote_parameters = RemoteParameters(self)
+        sim_time = self.get_parameter('use_sim_time').value
         try:
             self.view = LiveView(
                 params.host, params.port, f'flipper_control {self.get_namespace()}',
                 {topic: CLIENT_TOPIC_TYPES[topic.rsplit('/', 1)[-1]]
                  for topic in self.client_publishers},
-                self._on_client_message, self._on_refusal, self._wake.trigger, prefix)
+                self._on_client_message, self._on_refusal, self._wake.trigger, prefix,
+                self.remote_parameters, sim_time)
         except LiveViewError as error:
             raise ConfigurationError(f'{error} (another foxglove_server or bringup on this '
                                      'port? pick another with port:=, or 0 for any)') from error
         self.offered_services = [self._offered(name) for name in params.services]
+        if sim_time:   # a replay's /clock: Foxglove shows bag time
+            self.create_subscription(Clock, '/clock', lambda message: self.view.broadcast_time(
+                message.clock.sec * 1_000_000_000 + message.clock.nanosec), 10)
         self.create_timer(params.discovery_period_s, self._discover)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        steady = NodeClock(clock_type=ClockType.STEADY_TIME)
         self.forward_timer = self.create_timer(params.forward_period_s, self._forward,
                                                clock=steady)
         self._discover()
@@ -184,6 +195,7 @@ class FoxgloveServer(Node):
             self.topic_types[topic] = types[0]
         self._sync_subscriptions()
         self._sync_services()
+        self.remote_parameters.sync_nodes()
         self._forward_topics(self.view.latched_topics)   # rare, kept for late clients
 
     def _sync_services(self) -> None:

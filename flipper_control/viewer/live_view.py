@@ -11,9 +11,18 @@ The SDK runs its own threads: every callback into the node must be thread-safe.
 from collections.abc import Callable
 from dataclasses import dataclass
 import threading
+from typing import Protocol
 
 import foxglove
-from foxglove import Channel, MessageSchema, Schema, Service, ServiceSchema
+from foxglove import (
+    Channel,
+    MessageSchema,
+    Parameter,
+    ParameterType,
+    Schema,
+    Service,
+    ServiceSchema,
+)
 from foxglove.channels import SceneUpdateChannel
 from foxglove.websocket import Capability, ServerListener, StatusLevel
 
@@ -63,18 +72,49 @@ class _Listener(ServerListener):
     def on_message_data(self, client, client_channel_id: int, data: bytes) -> None:
         self.view._client_message(client.id, client_channel_id, data)
 
+    def on_get_parameters(self, client, param_names: list[str],
+                          request_id: str | None = None) -> list[Parameter]:
+        return [_parameter(name, value) for name, value in self.view.parameters.get(param_names)]
+
+    def on_set_parameters(self, client, parameters: list[Parameter],
+                          request_id: str | None = None) -> list[Parameter]:
+        now, refusals = self.view.parameters.set([(p.name, p.get_value()) for p in parameters])
+        for refusal in refusals:
+            self.view.refuse(f'parameter not set: {refusal}')
+        return [_parameter(name, value) for name, value in now]
+
+
+def _parameter(name: str, value) -> Parameter:
+    """Build a Foxglove parameter; a float keeps its type (1.0 would read back as an int)."""
+    if isinstance(value, float):
+        return Parameter(name, value=value, type=ParameterType.Float64)
+    if isinstance(value, list) and value and all(isinstance(v, float) for v in value):
+        return Parameter(name, value=value, type=ParameterType.Float64Array)
+    return Parameter(name, value=list(value) if isinstance(value, (list, tuple)) else value)
+
+
+class ParameterAccess(Protocol):
+    """Other nodes' parameters by `<node>.<parameter>` name (nodes/remote_parameters.py)."""
+
+    def get(self, names: list[str]) -> list[tuple[str, object]]: ...
+
+    def set(self, values: list[tuple[str, object]]) -> tuple[list[tuple[str, object]],
+                                                             list[str]]: ...
+
 
 class LiveView:
     """One Foxglove server: ROS topics as raw CDR channels, the robot's scene, operator input.
 
     on_client_message(topic, type_name, data) gets a client's message on an allowed topic;
-    on_refusal(reason) each refused request; on_wanted_change() a change of wanted_topics.
+    on_refusal(reason) each refused request; on_wanted_change() a change of wanted_topics;
+    parameters serves the Parameters panel; broadcast_time gives clients the (sim) time.
     """
 
     def __init__(self, host: str, port: int, name: str, client_topics: dict[str, str],
                  on_client_message: Callable[[str, str, bytes], None],
                  on_refusal: Callable[[str], None],
-                 on_wanted_change: Callable[[], None], scene_prefix: str) -> None:
+                 on_wanted_change: Callable[[], None], scene_prefix: str,
+                 parameters: ParameterAccess, sim_time: bool = False) -> None:
         self._lock = threading.Lock()
         self._channels: dict[str, Channel] = {}
         self._latched: dict[str, bytes | None] = {}
@@ -85,10 +125,12 @@ class LiveView:
         self.on_refusal = on_refusal
         self.on_wanted_change = on_wanted_change
         self.refused = 0
+        self.parameters = parameters
+        capabilities = [Capability.ClientPublish, Capability.Services, Capability.Parameters]
         try:
             self.server = foxglove.start_server(
                 name=name, host=host, port=port, server_listener=_Listener(self),
-                capabilities=[Capability.ClientPublish, Capability.Services],
+                capabilities=capabilities + ([Capability.Time] if sim_time else []),
                 supported_encodings=[ENCODING])
         except Exception as error:   # the SDK raises a bare RuntimeError (e.g. EADDRINUSE)
             raise LiveViewError(f'cannot serve Foxglove on {host}:{port}: {error}') from None
@@ -102,6 +144,10 @@ class LiveView:
 
     def app_url(self) -> str:
         return self.server.app_url() or ''
+
+    def broadcast_time(self, stamp_ns: int) -> None:
+        """Give clients the graph's time (the /clock of a replay), so they show bag time."""
+        self.server.broadcast_time(stamp_ns)
 
     # ROS topics -> channels.
     def add_topic(self, topic: str, type_name: str, latched: bool = False) -> None:

@@ -12,6 +12,8 @@
 //   {"op": "publish", "topic": "/cmd_vel", "schemaName": "geometry_msgs/msg/Twist",
 //    "definition": "<ros2msg text>", "value": {...}}
 //   {"op": "call", "service": "/estop", "request": {}}
+//   {"op": "getParameters", "names": ["/servo_driver.command_timeout_s"], "id": "1"}
+//   {"op": "setParameters", "parameters": {"/gait_phase.default_preset": "x"}, "id": "2"}
 //   {"op": "publishRaw", "topic": "/cmd_vel", "schemaName": "...", "hex": "00ff"}  (bad bytes)
 'use strict';
 
@@ -117,6 +119,9 @@ client.on('serviceCallFailure', (failure) => {
   emit({ event: 'callFailure', callId: failure.callId, service: call?.service,
     message: failure.message });
 });
+client.on('parameterValues', ({ parameters, id }) => emit({ event: 'parameterValues', id,
+  parameters: Object.fromEntries(parameters.map((p) => [p.name, p.value])) }));
+client.on('time', ({ timestamp }) => emit({ event: 'time', ns: String(timestamp) }));
 client.on('status', (status) => emit({ event: 'status', level: status.level, message: status.message }));
 client.on('error', (error) => emit({ event: 'error', message: String(error.message ?? error) }));
 client.on('close', () => { emit({ event: 'closed' }); process.exit(0); });
@@ -158,6 +163,12 @@ const commands = {
       schema: '' });
     client.sendMessage(id, Uint8Array.from(Buffer.from(hex, 'hex')));
     emit({ event: 'published', topic });
+  },
+  getParameters({ names, id }) {
+    client.getParameters(names, id);
+  },
+  setParameters({ parameters, id }) {
+    client.setParameters(Object.entries(parameters).map(([name, value]) => ({ name, value })), id);
   },
   call({ service: name, request }) {
     const service = services.get(name);
