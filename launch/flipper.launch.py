@@ -40,6 +40,7 @@ PACKAGE = 'flipper_control'
 PARAMS_FILE = 'flipper_params.yaml'
 CONFIGURE_RETRY_S = 1.0   # as servo_driver's AUTOSTART_RETRY_S
 STATE_PUBLISHERS = ('ours', 'robot_state_publisher')
+MOCK_STOP_LINGER_S = 3.0   # the driver's park (0.5 s) and its stop, with room
 URDF = ('urdf', 'flipper_robot.urdf')
 
 
@@ -102,8 +103,10 @@ def generate_launch_description() -> LaunchDescription:
                            parameters=[*params, {'port': port, 'autostart': False}])
     return LaunchDescription([
         *_arguments(),
+        # launch stops every process at once: the mock serves on while the driver parks.
         Node(package=PACKAGE, executable='mock_hardware', name='mock_hardware',
-             namespace=namespace, parameters=params, condition=IfCondition(use_mock)),
+             namespace=namespace, parameters=[*params, {'stop_linger_s': MOCK_STOP_LINGER_S}],
+             condition=IfCondition(use_mock)),
         driver,
         Node(package=PACKAGE, executable='gait_phase', name='gait_phase', namespace=namespace,
              parameters=params),

@@ -14,6 +14,7 @@ from flipper_control.hardware.mock_device import MockMaestro
 from flipper_control.hardware.pty_port import PtyPort
 
 IDLE_POLL_S = 0.01
+HOST_QUIET_S = 0.2   # no byte from the host this long: it has let go (its feedback is 50 Hz)
 
 
 class MockServer:
@@ -25,6 +26,7 @@ class MockServer:
         self._due: deque[tuple[float, bytes]] = deque()
         self._running = False
         self._thread: threading.Thread | None = None
+        self.last_heard = float('-inf')   # clock() when the host's last bytes arrived
 
     def start(self) -> None:
         self._running = True
@@ -35,6 +37,12 @@ class MockServer:
         self._running = False
         if self._thread is not None:
             self._thread.join(timeout_s)
+
+    def serve_while_talked_to(self, at_most_s: float) -> None:
+        """Keep serving until the host has been quiet HOST_QUIET_S, or at most at_most_s."""
+        deadline = self.clock() + at_most_s
+        while self.clock() < deadline and self.clock() - self.last_heard < HOST_QUIET_S:
+            time.sleep(IDLE_POLL_S)   # the server thread serves meanwhile; this only waits
 
     def drop_pending(self) -> None:
         """Forget replies not yet sent (the link went down)."""
@@ -52,5 +60,6 @@ class MockServer:
                 continue
             data = self.port.read(timeout)
             if data:
+                self.last_heard = self.clock()
                 with self.lock:
                     self._due.extend(self.device.feed(data, self.clock()))

@@ -68,6 +68,7 @@ class MockParameters:
     reply_latency_s: float
     servo_time_constant_s: float
     servo_load: bool
+    stop_linger_s: float
 
 
 class MockHardware(Node):
@@ -94,6 +95,11 @@ class MockHardware(Node):
         self.declare_parameter('servo_time_constant_s', DEFAULT_TIME_CONSTANT_S, describe(
             'first-order lag of the simulated servo shafts (s)', True,
             float_range=(0.001, 1.0)))
+        self.declare_parameter('stop_linger_s', 0.0, describe(
+            'on a stop, keep serving while the host still talks, up to this long (s): a real '
+            'Maestro outlives a Ctrl-C, so a driver stopped at the same moment (ros2 launch) '
+            'parks on it; 0 = stop at once (bringup stops the driver first)', True,
+            float_range=(0.0, 10.0)))
         self.declare_parameter('servo_load', False, describe(
             'slow spread servos by the membrane torque of the model (stall above rated)', True))
         self.params = read_parameters(self, MockParameters)
@@ -253,6 +259,7 @@ class MockHardware(Node):
     def finish(self) -> None:
         if self._reopen_timer is not None:
             self._reopen_timer.cancel()
+        self.server.serve_while_talked_to(self.params.stop_linger_s)
         self.server.stop()
         self.port.close()
 
