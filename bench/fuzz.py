@@ -63,7 +63,8 @@ PARK_BOUND_S = MAX_STOP_DELAY_S + 3.0   # stop delay, then the servo lag and the
 UNFUZZED_PARAMETERS = {'use_sim_time'}
 DDS_LEASE_S = 3.0   # config/fastdds_profile.xml leaseDuration: a killed participant goes then
 CLIENT_GONE_BOUND_S = DDS_LEASE_S + SWIM_CLIENT_GONE_S + 2.0
-DYING_CLIENT_CASES = 30   # a flipperctl process per case, seconds each
+DYING_CLIENT_CASES = 30   # at most; half the other surfaces' count (see dying_cases)
+DYING_AFTER_MAX_S = 1.5   # the kill comes 0 to this long after the swim started
 SEED = 0
 
 floats = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
@@ -659,12 +660,13 @@ def ros_surfaces(rig: Rig, cases: int) -> dict[str, Callable[[], Outcome]]:
         nonlocal swim
         swim.destroy()   # this process's own action client would keep any goal's client seen
         try:
-            return run_cases(Outcome('Swim client dies'), min(cases, DYING_CLIENT_CASES),
+            return run_cases(Outcome('Swim client dies'), dying_cases(cases),
                              st.tuples(st.sampled_from(['forward_85', 'turn_left_155']),
                                        st.sampled_from([0, 0, 50]),
                                        st.sampled_from([signal.SIGKILL, signal.SIGKILL,
                                                         signal.SIGHUP, signal.SIGTERM]),
-                                       st.floats(0.0, 1.5)), _checked(rig, dying_client))
+                                       st.floats(0.0, DYING_AFTER_MAX_S)),
+                             _checked(rig, dying_client))
         finally:
             swim = ActionClient(node, Swim, 'flipper/swim')
             rig.wait(swim.server_is_ready, 30.0)
@@ -693,6 +695,11 @@ def ros_surfaces(rig: Rig, cases: int) -> dict[str, Callable[[], Outcome]]:
             st.sampled_from(nodes), st.integers(0, 1000), values, st.booleans()),
             _checked(rig, parameter)),
     }
+
+
+def dying_cases(cases: int) -> int:
+    """Cases of the dying-client surface: a flipperctl process and a DDS lease (5 s) each."""
+    return max(1, min(cases // 2, DYING_CLIENT_CASES))
 
 
 def _bounded_gait(applied, outcome: Outcome) -> None:

@@ -32,4 +32,5 @@ def test_every_ros_surface_survives_hostile_input_on_the_node_set():
     assert [o.surface for o in outcomes] == ROS
     failures = [f'{o.surface}: {f}' for o in outcomes for f in o.failures]
     assert not failures, '\n'.join(failures)
-    assert all(o.cases >= 4 for o in outcomes)
+    assert all(o.cases >= (fuzz.dying_cases(4) if o.surface == 'swim_client_dies' else 4)
+               for o in outcomes)
