@@ -20,6 +20,7 @@ EXECUTABLES = {
     'foxglove_server': 'flipper_control.nodes.foxglove_server:main',
     'state_publisher': 'flipper_control.nodes.state_publisher:main',
     'bringup': 'flipper_control.tools.bringup:main',
+    'flipper_container': 'flipper_control.tools.container:main',
     'flipperctl': 'flipper_control.tools.flipperctl:main',
     'flipper_bag': 'flipper_control.tools.flipper_bag:main',
     'flipper_doctor': 'flipper_control.tools.doctor:main',

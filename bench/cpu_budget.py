@@ -2,6 +2,7 @@
 
 Run: source scripts/env.sh && python bench/cpu_budget.py [--seconds 30] [--rate 50]
      [--no-record] [--no-foxglove] [--no-client] [--stress N] [--baseline REF]
+     [--compose servo_driver,gait_phase,estimator]
 Starts bringup (mock, servo_driver, gait_phase, estimator, state_publisher, recorder,
 foxglove_server) with
 a continuous swim (flipper/start) at --rate Hz, one Foxglove client streaming (Foxglove's own,
@@ -34,7 +35,7 @@ from foxglove_peer import FoxgloveClient  # noqa: E402
 
 TICK = os.sysconf('SC_CLK_TCK')
 BASELINE_REF = 'aa09e70'   # main when this round started (before the live view and the budget)
-ROBOT_SIDE = ('servo_driver', 'gait_phase', 'estimator', 'recorder')
+ROBOT_SIDE = ('servo_driver', 'gait_phase', 'estimator', 'recorder', 'container')   # composed
 REFERENCE = 'reference'   # bench/reference_node.py: the CPU unit, measured in the same window
 STREAMED = ('/joint_states', '/flipper/estimate', '/flipper/command', '/diagnostics')
 
@@ -82,6 +83,8 @@ def start_set(tree: Path, folder: Path, args) -> subprocess.Popen:
                '--params-file', str(params_file(tree, folder, args.rate))]
     if not args.record:
         options.append('--no-record')
+    if args.compose:
+        options += ['--compose', args.compose]
     if '--foxglove-port' in help_text:
         options += ['--no-foxglove'] if not args.foxglove else ['--foxglove-port', '0']
     return subprocess.Popen([sys.executable, '-m', 'flipper_control.tools.bringup', *options],
@@ -176,6 +179,7 @@ def main() -> None:
     parser.add_argument('--no-foxglove', dest='foxglove', action='store_false')
     parser.add_argument('--no-client', dest='client', action='store_false')
     parser.add_argument('--stress', type=int, default=0, metavar='N')
+    parser.add_argument('--compose', metavar='NODES', help="bringup's --compose (this tree)")
     parser.add_argument('--baseline', default=BASELINE_REF, help="git ref; '' = none")
     args = parser.parse_args()
     os.environ.setdefault('ROS_DOMAIN_ID', '78')

@@ -206,3 +206,36 @@ def test_every_node_exits_0_on_sigterm_or_sighup_while_messages_flow(ros_node, t
     # node each signal, 20 rounds (docs/benchmarks.md).
     failures, _ = stop_round(TrafficWatch(ros_node), tmp_path, 0, (signal.SIGTERM, signal.SIGHUP))
     assert not failures, '\n'.join(failures)
+
+
+def test_composed_the_robot_side_is_one_process_that_swims_and_parks_on_sigint(ros_node,
+                                                                               tmp_path):
+    process = _bringup(tmp_path, '--compose', '--no-foxglove', '--link',
+                       str(tmp_path / 'maestro'))
+    try:
+        swimmer = Swimmer(ros_node).ready()
+        commands = _children(process.process.pid).values()
+        assert sum('flipper_control.tools.container servo_driver gait_phase estimator' in c
+                   for c in commands) == 1, commands
+        assert not any('flipper_control.nodes.servo_driver' in c for c in commands)
+        assert swimmer.call(HELD).success
+        spin_until(ros_node, lambda: swimmer.mock and abs(
+            swimmer.mock[-1][1]['left_spread_servo'] - 1.0) < 0.02, 10.0, 'the held pose')
+        process.process.send_signal(signal.SIGINT)
+        code = _wait_exit(process, ros_node, 20.0)
+    finally:
+        process.stop()
+    assert code == 0, process.output()
+    powered = [p for _, p in swimmer.mock if not math.isnan(p['left_spread_servo'])]
+    assert all(abs(powered[-1][name]) < 0.02 for name in powered[-1]), f'not parked: {powered[-1]}'
+
+
+@pytest.mark.parametrize('argv, said', [
+    (['no_such_node'], "invalid choice: 'no_such_node'"),
+    (['gait_phase', 'gait_phase'], 'a node is named twice'),
+    ([], 'the following arguments are required: NODE')])
+def test_flipper_container_refuses_bad_node_lists_with_one_line(argv, said):
+    result = subprocess.run([shutil.which('flipper_container'), *argv], capture_output=True,
+                            text=True, timeout=60)
+    assert result.returncode == 2
+    assert said in result.stderr.strip().splitlines()[-1]

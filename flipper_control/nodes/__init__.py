@@ -36,11 +36,12 @@ def node_class(name: str) -> type:
 def _started_as_node() -> bool:
     """Tell a node process from an import by tests or tools (their Ctrl-C stays theirs).
 
-    The installed scripts are lib/flipper_control/<node>; `python -m
-    flipper_control.nodes.<node>` shows in sys.orig_argv.
+    The installed scripts are lib/flipper_control/<node> (and flipper_container, which
+    runs several); `python -m flipper_control.nodes.<node>` shows in sys.orig_argv.
     """
-    return Path(sys.argv[0]).name in NODES or any(
-        f'flipper_control.nodes.{name}' in sys.orig_argv for name in NODES)
+    return Path(sys.argv[0]).name in (*NODES, 'flipper_container') or any(
+        f'flipper_control.nodes.{name}' in sys.orig_argv for name in NODES) or (
+        'flipper_control.tools.container' in sys.orig_argv)
 
 
 if _started_as_node() and threading.current_thread() is threading.main_thread():

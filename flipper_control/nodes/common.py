@@ -258,6 +258,16 @@ class _SignalWake:
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Spin a node in the Jazzy form; a bad configuration exits 2 with one line."""
+    return run_nodes(lambda built: built.append(factory()), args)
+
+
+def run_nodes(build: Callable[[list[Node]], None], args: list[str] | None = None) -> int:
+    """Spin nodes on one executor (a node process, or flipper_container's composed set).
+
+    build appends them to the list in start order, so the ones built before a failure
+    are still finished; they stop in reverse (the driver, built first, parks last). A bad
+    configuration exits 2 with one line.
+    """
     configure_dds()
     try:
         check_params_files(sys.argv if args is None else args)
@@ -272,10 +282,10 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     stop = STOP_REQUESTED   # may be set already: a signal during the imports
     wakeup = _install_stop_signals(stop)
     die_with_supervisor()
-    node = None
+    nodes: list[Node] = []
     try:
-        node = factory()
-        _spin(node, stop, wakeup)
+        build(nodes)
+        _spin(nodes, stop, wakeup)
     except ConfigurationError as error:
         print(f'error: {error}', file=sys.stderr)
         return 2
@@ -287,22 +297,27 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     except ExternalShutdownException:
         pass
     finally:
-        _finish(node)
-    return getattr(node, 'exit_code', 0)   # a node that ends by itself may report a failure
+        _finish(nodes[::-1])
+    return _exit_code(nodes)   # a node that ends by itself may report a failure
 
 
-def _spin(node: Node, stop: threading.Event, wakeup: int) -> None:
-    """Spin until a stop signal, an external shutdown, or the node's own `done` Event.
+def _exit_code(nodes: list[Node]) -> int:
+    return max((getattr(node, 'exit_code', 0) for node in nodes), default=0)
 
-    The executor is shut down and released here, before the node is destroyed: one
+
+def _spin(nodes: list[Node], stop: threading.Event, wakeup: int) -> None:
+    """Spin until a stop signal, an external shutdown, or a node's own `done` Event.
+
+    The executor is shut down and released here, before the nodes are destroyed: one
     collected later touches destroyed handles (an "Exception ignored" traceback at exit).
     """
-    executor = _executor(node)
-    executor.add_node(node)
-    wake = _SignalWake(node, wakeup, stop)
-    until = getattr(node, 'done', None)
+    executor = _executor(nodes[0])
+    for node in nodes:
+        executor.add_node(node)
+    wake = _SignalWake(nodes[0], wakeup, stop)
+    done = [until for node in nodes if (until := getattr(node, 'done', None)) is not None]
     try:
-        while rclpy.ok() and not stop.is_set() and not (until is not None and until.is_set()):
+        while rclpy.ok() and not stop.is_set() and not any(until.is_set() for until in done):
             executor.spin_once(timeout_sec=SPIN_PERIOD_S)
     finally:
         wake.close()
@@ -352,16 +367,16 @@ def _exit_when_overdue(bound_s: float, exit_code: Callable[[], int]) -> Callable
     return cancel
 
 
-def _finish(node: Node | None) -> None:
-    """Park servos, close files, ... on any exit; then destroy the node and the context."""
+def _finish(nodes: list[Node]) -> None:
+    """Park servos, close files, ... on any exit, in order; then destroy them and the context."""
     # A second Ctrl-C must not cut the park short (pulses would stay on): the finish is
     # bounded (park_s <= 5 s), the teardown after it by TEARDOWN_BOUND_S.
     for number in STOP_SIGNALS:
         signal.signal(number, signal.SIG_IGN)
-    _own_finish(node)
-    cancel_overdue = _exit_when_overdue(TEARDOWN_BOUND_S,
-                                        lambda: getattr(node, 'exit_code', 0))
-    if node is not None:
+    for node in nodes:
+        _own_finish(node)
+    cancel_overdue = _exit_when_overdue(TEARDOWN_BOUND_S, lambda: _exit_code(nodes))
+    for node in nodes:
         node.destroy_node()
     rclpy.try_shutdown()
     cancel_overdue()

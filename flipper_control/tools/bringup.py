@@ -41,11 +41,14 @@ from flipper_control.yaml_file import config_dir
 
 STOP_TIMEOUT_S = 0.6
 # servo_driver holds the safe pose park_s (0.5 s) before it stops pulses and exits.
-STOP_TIMEOUT_OVERRIDES_S = {'servo_driver': 1.5}
+STOP_TIMEOUT_OVERRIDES_S = {'servo_driver': 1.5, 'flipper_container': 1.5}
 STOP_SETTLE_S = 0.1   # lets the mock publish the parked pose before it is stopped
 START_TIMEOUT_S = 30.0
 FOXGLOVE_ADDRESS_FILE = 'foxglove_address'   # in the run folder: ws:// address, app link
 FOXGLOVE_DEFAULT_PORT = 8765   # Foxglove's default (as foxglove_bridge's)
+# --compose: the robot side in one flipper_container (docs/architecture.md, "Composition");
+# the recorder and the state publisher stay apart (their death is not worth a swim).
+COMPOSED = ('servo_driver', 'gait_phase', 'estimator')
 
 
 @dataclass
@@ -56,6 +59,10 @@ class Child:
     # Recording is not worth a swim: an optional child's death is said, and the set runs on
     # (the driver, the gait and the deadman are what stop a robot).
     optional: bool = False
+    nodes: tuple[str, ...] = ()   # the nodes it runs, when not just its name (a container)
+
+    def __post_init__(self) -> None:
+        self.nodes = self.nodes or (self.name,)
 
 
 def node_command(name: str, namespace: str, params_file: Path | None, *params: str) -> list[str]:
@@ -66,6 +73,24 @@ def node_command(name: str, namespace: str, params_file: Path | None, *params: s
     for param in params:
         arguments += ['-p', param]
     return arguments
+
+
+def composed(members: list[Child], names: tuple[str, ...], namespace: str,
+             params: Path) -> list[Child]:
+    """Replace the named children by one flipper_container running them, where the first was.
+
+    The driver's own -p values (port, autostart, require_estop_lock) go along: no other
+    composed node declares them.
+    """
+    inside = [c for c in members if c.name in names]
+    settings = [arg for c in inside for flag, arg in zip(c.argv, c.argv[1:]) if flag == '-p']
+    container = Child('flipper_container', [
+        sys.executable, '-m', 'flipper_control.tools.container', *(c.name for c in inside),
+        '--ros-args', *namespace_ros_args(namespace), '--params-file', str(params),
+        *(arg for setting in settings for arg in ('-p', setting))],
+        nodes=tuple(c.name for c in inside))
+    first = members.index(inside[0])
+    return [*members[:first], container, *(c for c in members[first:] if c not in inside)]
 
 
 def children(args: argparse.Namespace, run_dir: Path) -> list[Child]:
@@ -95,7 +120,8 @@ def children(args: argparse.Namespace, run_dir: Path) -> list[Child]:
             'foxglove_server', namespace, params, f'host:={args.foxglove_host}',
             f'port:={args.foxglove_port}',
             f'address_file:={run_dir / FOXGLOVE_ADDRESS_FILE}')))
-    return result
+    return composed(result, tuple(args.compose.split(',')), namespace, params) if (
+        args.compose) else result
 
 
 def node_set(argv: list[str], run_dir: Path) -> list[Child]:
@@ -125,7 +151,7 @@ class Supervisor:
     # The driver stops with the gait: once it takes the signal it takes no command, parks,
     # then stops pulses. The mock goes last, after it has shown the parked pose.
     STOP_ORDER = (('foxglove_server', 'gait_phase', 'estimator', 'state_publisher', 'recorder',
-                   'servo_driver'),
+                   'servo_driver', 'flipper_container'),
                   ('mock_hardware',))
 
     def __init__(self, members: list[Child], log_dir: Path) -> None:
@@ -214,6 +240,10 @@ def check_arguments(args: argparse.Namespace) -> str | None:
                 f'{args.foxglove_port}')
     if not (math.isfinite(args.stall_timeout) and args.stall_timeout > 0):
         return f'--stall-timeout must be a number of seconds > 0, got {args.stall_timeout}'
+    names = (args.compose or '').split(',')
+    if args.compose is not None and (len(set(names)) < 2 or not set(names) <= set(COMPOSED)):
+        return (f'--compose takes two or more of {",".join(COMPOSED)}, comma-separated, '
+                f'got {args.compose!r}')
     try:
         check_params_files(['--params-file', args.params_file])
     except ConfigurationError as error:
@@ -259,6 +289,10 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--no-state-publisher', dest='state_publisher', action='store_false',
                         help='do not start state_publisher (robot_description, /tf, '
                              '/tf_static for ROS tools)')
+    parser.add_argument('--compose', nargs='?', const=','.join(COMPOSED), metavar='NODES',
+                        help=f'run these nodes (default {",".join(COMPOSED)}) in one '
+                             'flipper_container process, on one executor, instead of one '
+                             'process each')
     parser.add_argument('--no-foxglove', dest='foxglove', action='store_false',
                         help='do not start the Foxglove live view (foxglove_server)')
     parser.add_argument('--deadman', action=argparse.BooleanOptionalAction,
@@ -282,7 +316,8 @@ def main(argv: list[str] | None = None) -> int:
     configure_dds()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     try:
-        supervisor.watch = LivenessWatch([c.name for c in supervisor.members], args.namespace,
+        supervisor.watch = LivenessWatch([n for c in supervisor.members for n in c.nodes],
+                                         args.namespace,
                                          args.stall_timeout)
         return _run(args, run_dir, supervisor)
     finally:
