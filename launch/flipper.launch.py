@@ -3,11 +3,11 @@
 Mirrors bringup: mock_hardware (unless port:=<a real Maestro>), servo_driver as a
 LifecycleNode whose configure and activate transitions launch_ros drives (configure is
 retried every second until the port answers, as bringup's autostart does), gait_phase,
-estimator, a state publisher (ours, or robot_state_publisher with our URDF:
-state_publisher:=robot_state_publisher), the recorder on request (record:=true) and
-foxglove_server (unless foxglove:=false; on a full install foxglove_bridge may serve
-instead), all under one namespace with one params file (its /**/ keys apply under any
-namespace). Arguments are compared as substitutions, never pasted into an expression, so
+estimator (the three in one flipper_container with compose:=true), a state publisher
+(ours, or robot_state_publisher with our URDF: state_publisher:=robot_state_publisher),
+the recorder on request (record:=true) and foxglove_server (unless foxglove:=false; on a
+full install foxglove_bridge may serve instead), all under one namespace with one params
+file (its /**/ keys apply under any namespace). Arguments are compared as substitutions, never pasted into an expression, so
 any port string works.
 
   ros2 launch flipper_control flipper.launch.py namespace:=robot1 port:=/dev/ttyACM0
@@ -23,7 +23,7 @@ from launch.actions import (
     RegisterEventHandler,
     TimerAction,
 )
-from launch.conditions import IfCondition
+from launch.conditions import IfCondition, UnlessCondition
 from launch.events import matches_action
 from launch.substitutions import EqualsSubstitution, LaunchConfiguration
 from launch_ros.actions import LifecycleNode, Node
@@ -34,6 +34,7 @@ from lifecycle_msgs.msg import Transition
 
 from flipper_control.hardware.pty_port import MOCK_LINK
 from flipper_control.namespace import frame_id
+from flipper_control.tools.bringup import COMPOSED
 from launch import LaunchDescription
 
 PACKAGE = 'flipper_control'
@@ -62,6 +63,8 @@ def _arguments() -> list[DeclareLaunchArgument]:
                                            'robot_state_publisher (ros/robot_state_publisher)')),
         DeclareLaunchArgument('record', default_value='false',
                               description='record every topic (the recorder node)'),
+        DeclareLaunchArgument('compose', default_value='false', description=(
+            f'run {", ".join(COMPOSED)} in one flipper_container (docs/architecture.md)')),
         DeclareLaunchArgument('bag', default_value='', description=(
             "the recorder's bag folder; '' = rosbag2_<date>-<time> in the working folder")),
     ]
@@ -88,8 +91,8 @@ def _transition(driver: LifecycleNode, transition_id: int) -> EmitEvent:
                                        transition_id=transition_id))
 
 
-def _configure_later(driver: LifecycleNode) -> TimerAction:
-    return TimerAction(period=CONFIGURE_RETRY_S,
+def _configure_later(driver: LifecycleNode, condition=None) -> TimerAction:
+    return TimerAction(period=CONFIGURE_RETRY_S, condition=condition,
                        actions=[_transition(driver, Transition.TRANSITION_CONFIGURE)])
 
 
@@ -98,8 +101,10 @@ def generate_launch_description() -> LaunchDescription:
     sim_time = ParameterValue(LaunchConfiguration('use_sim_time'), value_type=bool)
     params = [LaunchConfiguration('params_file'), {'use_sim_time': sim_time}]
     use_mock = EqualsSubstitution(port, '')
+    apart, composed = (UnlessCondition(LaunchConfiguration('compose')),
+                       IfCondition(LaunchConfiguration('compose')))
     driver = LifecycleNode(package=PACKAGE, executable='servo_driver', name='servo_driver',
-                           namespace=namespace, output='screen',
+                           namespace=namespace, output='screen', condition=apart,
                            parameters=[*params, {'port': port, 'autostart': False}])
     return LaunchDescription([
         *_arguments(),
@@ -109,9 +114,14 @@ def generate_launch_description() -> LaunchDescription:
              condition=IfCondition(use_mock)),
         driver,
         Node(package=PACKAGE, executable='gait_phase', name='gait_phase', namespace=namespace,
-             parameters=params),
+             parameters=params, condition=apart),
         Node(package=PACKAGE, executable='estimator', name='estimator', namespace=namespace,
-             parameters=params),
+             parameters=params, condition=apart),
+        # compose:=true: the three in one flipper_container, the driver autostarting as under
+        # bringup --compose (no name=: it would rename every node of the process).
+        Node(package=PACKAGE, executable='flipper_container', namespace=namespace,
+             arguments=list(COMPOSED), output='screen', condition=composed,
+             parameters=[*params, {'port': port, 'autostart': True}]),
         OpaqueFunction(function=_state_publisher),
         Node(package=PACKAGE, executable='recorder', name='recorder', namespace=namespace,
              parameters=[{'output': LaunchConfiguration('bag'), 'use_sim_time': sim_time}],
@@ -121,11 +131,11 @@ def generate_launch_description() -> LaunchDescription:
              condition=IfCondition(LaunchConfiguration('foxglove'))),
         RegisterEventHandler(OnStateTransition(
             target_lifecycle_node=driver, goal_state='inactive',
-            entities=[_transition(driver, Transition.TRANSITION_ACTIVATE)])),
+            entities=[_transition(driver, Transition.TRANSITION_ACTIVATE)]), condition=apart),
         # A failed configure (the port not there yet, the mock still starting) goes back to
         # unconfigured: try again, as bringup's autostart does.
         RegisterEventHandler(OnStateTransition(
             target_lifecycle_node=driver, start_state='configuring', goal_state='unconfigured',
-            entities=[_configure_later(driver)])),
-        _configure_later(driver),
+            entities=[_configure_later(driver)]), condition=apart),
+        _configure_later(driver, apart),
     ])

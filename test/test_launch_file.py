@@ -33,7 +33,8 @@ def test_launch_file_names_existing_executables_and_bringup_set():
     executables = set(_keyword_strings('executable')) - {'robot_state_publisher'}
     assert executables <= set(declared_executables())
     assert executables == {'mock_hardware', 'servo_driver', 'gait_phase', 'estimator',
-                           'state_publisher', 'recorder', 'foxglove_server'}
+                           'state_publisher', 'recorder', 'foxglove_server',
+                           'flipper_container'}
 
 
 def test_robot_state_publisher_gets_only_parameters_it_declares():
@@ -62,7 +63,8 @@ def test_launch_file_uses_the_installed_params_file_with_every_node_section():
     sections = yaml.safe_load(params.read_text())
     assert all(key.startswith('/**/') for key in sections)   # any namespace
     # The recorder takes its own arguments; robot_state_publisher is not ours.
-    assert set(_keyword_strings('executable')) - {'recorder', 'robot_state_publisher'} <= {
+    assert set(_keyword_strings('executable')) - {'recorder', 'robot_state_publisher',
+                                                  'flipper_container'} <= {
         key[len('/**/'):] for key in sections}
 
 
@@ -75,12 +77,12 @@ def _calls(name: str) -> list[ast.Call]:
 def test_launch_file_declares_the_arguments_users_set():
     declared = {call.args[0].value for call in _calls('DeclareLaunchArgument')}
     assert declared == {'namespace', 'port', 'params_file', 'use_sim_time', 'foxglove',
-                        'state_publisher', 'record', 'bag'}
+                        'state_publisher', 'record', 'bag', 'compose'}
 
 
 def test_every_node_runs_in_the_namespace_argument_and_the_driver_is_a_lifecycle_node():
     nodes = _calls('Node') + _calls('LifecycleNode')
-    assert len(nodes) == 8
+    assert len(nodes) == 9
     for call in nodes:
         namespace = next(kw.value for kw in call.keywords if kw.arg == 'namespace')
         assert ast.unparse(namespace) == 'namespace'
