@@ -7,8 +7,8 @@ estimator (the three in one flipper_container with compose:=true), a state publi
 (ours, or robot_state_publisher with our URDF: state_publisher:=robot_state_publisher),
 the recorder on request (record:=true) and foxglove_server (unless foxglove:=false; on a
 full install foxglove_bridge may serve instead), all under one namespace with one params
-file (its /**/ keys apply under any namespace). Arguments are compared as substitutions, never pasted into an expression, so
-any port string works.
+file (its /**/ keys apply under any namespace). Arguments are compared as substitutions,
+never pasted into an expression, so any port string works.
 
   ros2 launch flipper_control flipper.launch.py namespace:=robot1 port:=/dev/ttyACM0
 """
