@@ -168,6 +168,10 @@ def test_recorder_picks_up_new_topics_and_exits_cleanly_on_sigterm(ros_node, tmp
                     action=lambda: late.publish(String(data='hello')))
     heard: list = []
     ros_node.create_subscription(String, 'late_topic', heard.append, 10)
+    # The recorder said it subscribed; under load its reader may match after ours has
+    # heard five (a fresh clone's run recorded none): count from its match on.
+    spin_until(ros_node, lambda: late.get_subscription_count() >= 2, 10.0,
+               "the recorder's subscription matched")
     spin_until(ros_node, lambda: late.publish(String(data='hello')) or len(heard) >= 5, 10.0,
                'five more messages on the topic')
     recorder.process.send_signal(signal.SIGTERM)

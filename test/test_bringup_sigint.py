@@ -18,10 +18,10 @@ from flipper_interfaces_msgs.msg import GaitParams
 
 # bringup waits for the driver's group (the driver parks 0.5 s: its timeout is the longest),
 # settles, then for the mock's group; a clean exit (code 0) means no child needed its kill.
-# Its own exit (rclpy shutdown, the liveness thread) is given 1.0 s. Typical here 1.3-1.6 s;
-# 2.14 s and 2.85 s seen in fresh-clone runs with the untimed tests beside (exit code 0: no
-# child needed its kill).
-BRINGUP_EXIT_S = 1.0
+# Its own exit (rclpy shutdown, the liveness thread) is given 1.5 s. Typical here 1.3-1.6 s;
+# 2.14 s, 2.85 s and (with state_publisher, a sixth child) 3.25 s seen in fresh-clone runs
+# with the untimed tests beside, each with exit code 0: no child needed its kill.
+BRINGUP_EXIT_S = 1.5
 STOP_BOUND_S = (STOP_TIMEOUT_OVERRIDES_S['servo_driver'] + STOP_SETTLE_S + STOP_TIMEOUT_S
                 + BRINGUP_EXIT_S)
 
