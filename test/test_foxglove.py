@@ -238,6 +238,57 @@ def test_estops_published_on_estop_request_all_reach_the_driver_during_a_call_bu
     assert _call(client, '/reset_estop')['value']['success']
 
 
+def test_a_hostile_client_is_refused_and_counted_and_the_server_keeps_serving(live, probe):
+    graph, client = live
+    client.send('publish', topic='/flipper/command', schemaName='geometry_msgs/msg/Twist',
+                definition=TWIST_DEFINITION, value={'linear': {'x': 1.0}, 'angular': {}})
+    client.wait_for(lambda: any('/flipper/command refused' in s['message']
+                                for s in client.of('status')), 15.0, 'the refusal')
+    client.send('publishRaw', topic='/cmd_vel', schemaName='geometry_msgs/msg/Twist',
+                hex='00010000ff')   # a Twist cut after one byte
+    client.wait_for(lambda: any('is not a valid geometry_msgs/msg/Twist' in s['message']
+                                for s in client.of('status')), 15.0, 'the malformed Twist')
+    client.send('publish', topic='/cmd_vel', schemaName='std_msgs/msg/String',
+                definition='string data', value={'data': 'x'})
+    client.wait_for(lambda: any('must be geometry_msgs/msg/Twist' in s['message']
+                                for s in client.of('status')), 15.0, 'the wrong type refused')
+    client.send('publish', topic='/' + 'x' * 90_000, schemaName='std_msgs/msg/String',
+                definition='string data', value={'data': 'x'})
+    cut = client.wait_for(lambda: [s['message'] for s in client.of('status')
+                                   if 'characters)' in s['message']], 15.0, 'the cut refusal')
+    assert len(cut[0]) < 400 and cut[0].endswith('characters)'), cut[0][:400]
+    graph.wait_until(lambda: 'refused so far)' in graph.log_text(), 10.0,
+                     'the refusals in the log')
+    graph.assert_healthy()
+    assert _call(client, '/flipper/stop')['value']['success']   # still serving
+
+
+def test_a_taken_port_is_one_clear_line_and_exit_2(tmp_path):
+    import socket
+    import subprocess
+
+    with socket.socket() as taken:
+        taken.bind(('127.0.0.1', 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        result = subprocess.run([executable('foxglove_server'), '--ros-args', '-p',
+                                 f'port:={port}'], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2, result.stderr
+    assert f'cannot serve Foxglove on 127.0.0.1:{port}' in result.stderr
+    assert 'port:=' in result.stderr and 'Traceback' not in result.stderr
+
+
+def test_an_unknown_client_topic_is_a_configuration_error():
+    import subprocess
+
+    result = subprocess.run([executable('foxglove_server'), '--ros-args', '-p', 'port:=0',
+                             '-p', 'client_publish_topics:=[flipper/command]'],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert "unknown client topic or service ['flipper/command']" in result.stderr
+
+
+# After the hostile client: a refusal here would throttle (1 s) the log line it waits for.
 def _parameters(client: FoxgloveClient, op: str, **fields) -> dict:
     """Send getParameters or setParameters; return the values the server answered with."""
     request = str(len(client.of('parameterValues')) + len(client.events))
@@ -292,53 +343,3 @@ def test_with_sim_time_a_client_gets_the_replayed_bags_time(graph, probe, tmp_pa
         assert all(1_000_000_000 <= int(t['ns']) <= 5_000_000_000 for t in times)
     finally:
         client.close()
-
-
-def test_a_hostile_client_is_refused_and_counted_and_the_server_keeps_serving(live, probe):
-    graph, client = live
-    client.send('publish', topic='/flipper/command', schemaName='geometry_msgs/msg/Twist',
-                definition=TWIST_DEFINITION, value={'linear': {'x': 1.0}, 'angular': {}})
-    client.wait_for(lambda: any('/flipper/command refused' in s['message']
-                                for s in client.of('status')), 15.0, 'the refusal')
-    client.send('publishRaw', topic='/cmd_vel', schemaName='geometry_msgs/msg/Twist',
-                hex='00010000ff')   # a Twist cut after one byte
-    client.wait_for(lambda: any('is not a valid geometry_msgs/msg/Twist' in s['message']
-                                for s in client.of('status')), 15.0, 'the malformed Twist')
-    client.send('publish', topic='/cmd_vel', schemaName='std_msgs/msg/String',
-                definition='string data', value={'data': 'x'})
-    client.wait_for(lambda: any('must be geometry_msgs/msg/Twist' in s['message']
-                                for s in client.of('status')), 15.0, 'the wrong type refused')
-    client.send('publish', topic='/' + 'x' * 90_000, schemaName='std_msgs/msg/String',
-                definition='string data', value={'data': 'x'})
-    cut = client.wait_for(lambda: [s['message'] for s in client.of('status')
-                                   if 'characters)' in s['message']], 15.0, 'the cut refusal')
-    assert len(cut[0]) < 400 and cut[0].endswith('characters)'), cut[0][:400]
-    graph.wait_until(lambda: 'refused so far)' in graph.log_text(), 10.0,
-                     'the refusals in the log')
-    graph.assert_healthy()
-    assert _call(client, '/flipper/stop')['value']['success']   # still serving
-
-
-def test_a_taken_port_is_one_clear_line_and_exit_2(tmp_path):
-    import socket
-    import subprocess
-
-    with socket.socket() as taken:
-        taken.bind(('127.0.0.1', 0))
-        taken.listen()
-        port = taken.getsockname()[1]
-        result = subprocess.run([executable('foxglove_server'), '--ros-args', '-p',
-                                 f'port:={port}'], capture_output=True, text=True, timeout=60)
-    assert result.returncode == 2, result.stderr
-    assert f'cannot serve Foxglove on 127.0.0.1:{port}' in result.stderr
-    assert 'port:=' in result.stderr and 'Traceback' not in result.stderr
-
-
-def test_an_unknown_client_topic_is_a_configuration_error():
-    import subprocess
-
-    result = subprocess.run([executable('foxglove_server'), '--ros-args', '-p', 'port:=0',
-                             '-p', 'client_publish_topics:=[flipper/command]'],
-                            capture_output=True, text=True, timeout=60)
-    assert result.returncode == 2
-    assert "unknown client topic or service ['flipper/command']" in result.stderr
