@@ -198,10 +198,14 @@ class Supervisor:
             for child in running:
                 if child.process.poll() is None:
                     child.process.send_signal(signal.SIGINT)
+            # One deadline for the group, from the signal: it waits for its slowest member
+            # anyway (the driver's park), and one wait after another summed their timeouts.
+            deadline = time.monotonic() + max(
+                (STOP_TIMEOUT_OVERRIDES_S.get(c.name, STOP_TIMEOUT_S) for c in running),
+                default=0.0)
             for child in running:
                 try:
-                    codes[child.name] = child.process.wait(
-                        STOP_TIMEOUT_OVERRIDES_S.get(child.name, STOP_TIMEOUT_S))
+                    codes[child.name] = child.process.wait(max(0.0, deadline - time.monotonic()))
                 except subprocess.TimeoutExpired:
                     child.process.kill()
                     codes[child.name] = child.process.wait()
