@@ -13,7 +13,7 @@ import fuzz  # noqa: E402
 
 UNIT_SURFACES = ['yaml_calibration', 'yaml_gaits', 'yaml_geometry', 'reply_parser', 'gait_core']
 INSTALL_SURFACES = ['bag_bytes', 'full_disk']   # real message types: the built interfaces
-# The dying-client surface is the bench's (docs/reliability.md): in 2 of 6 suite runs its
+# The dying-client surface is the bench's (docs/reliability.md): in 2 of 7 suite runs its
 # first case (SIGKILL the moment the swim began) was followed by a stall of the whole set
 # over 1 s, while the other worker loaded the machine: an open defect (issue 26), not a
 # flake to retry. test_goal_client.py keeps the SIGKILL of a swimming client in the suite.
