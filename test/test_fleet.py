@@ -74,7 +74,8 @@ def fleet(tmp_path_factory):
     folder = tmp_path_factory.mktemp('fleet')
     processes = [NodeProcess([shutil.which('bringup'), '--namespace', robot, '--runs-dir',
                               str(folder), '--link', str(folder / f'maestro_{robot}'),
-                              '--no-record', '--no-foxglove']) for robot in ROBOTS]
+                              '--no-record', '--no-foxglove', '--no-state-publisher'])
+                 for robot in ROBOTS]   # under SCHED_IDLE: no process the tests do not use
     yield folder
     for process in processes:
         process.stop(timeout=10.0)
