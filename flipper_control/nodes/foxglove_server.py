@@ -123,7 +123,7 @@ class FoxgloveServer(Node):
         self.forwarding: dict = {}
         self._waiting, self._waiting_lock = 0, threading.Lock()   # calls in _wait_for_answer
         self.topic_types: dict[str, str] = {}
-        self.scene_subscriptions: list = []
+        self.scene_joints = None   # joint_states for the membrane, while a client watches it
         self.side = polled_node(self)
         self._last_scene = 0.0
         self._skipped: set[str] = set()
@@ -220,7 +220,7 @@ class FoxgloveServer(Node):
                     qos_for(publishers, QUEUE_DEPTH), raw=True)
         self._sync_scene(bool(wanted & self.scene_topics))
         watched = bool(set(self.forwarding) - self.view.latched_topics
-                       or self.scene_subscriptions)
+                       or self.scene_joints is not None)
         if watched and self.forward_timer.is_canceled():
             self.forward_timer.reset()
         elif not watched:
@@ -236,8 +236,8 @@ class FoxgloveServer(Node):
     def _forward(self) -> None:
         """Forward every watched topic, then the membrane from the newest joints (the timer)."""
         self._forward_topics(list(self.forwarding))
-        if self.scene_subscriptions:
-            taken = take_all(self.scene_subscriptions[0])
+        if self.scene_joints is not None:
+            taken = take_all(self.scene_joints)
             if taken:
                 self._on_joints(taken[-1][0])   # the newest pose is the scene
 
@@ -247,13 +247,12 @@ class FoxgloveServer(Node):
             self.side.destroy_subscription(subscription)
 
     def _sync_scene(self, watched: bool) -> None:
-        if watched and not self.scene_subscriptions:
-            self.scene_subscriptions = [self.side.create_subscription(
-                JointState, 'joint_states', lambda _: None, QUEUE_DEPTH)]
-        elif not watched:
-            for subscription in self.scene_subscriptions:
-                self.side.destroy_subscription(subscription)
-            self.scene_subscriptions = []
+        if watched and self.scene_joints is None:
+            self.scene_joints = self.side.create_subscription(
+                JointState, 'joint_states', lambda _: None, QUEUE_DEPTH)
+        elif not watched and self.scene_joints is not None:
+            self.side.destroy_subscription(self.scene_joints)
+            self.scene_joints = None
 
     def _on_joints(self, message: JointState) -> None:
         now = time.monotonic()
