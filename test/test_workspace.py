@@ -53,10 +53,7 @@ def start_in_background() -> None:
 
     The build takes about 100 s of one core; it runs while the other tests do.
     """
-    # In memory where there is /dev/shm: the build's writes then never reach the disk's
-    # writeback, which may hold up the timed tests' own small log writes.
-    memory = '/dev/shm' if os.path.isdir('/dev/shm') else None
-    workspace = Path(tempfile.mkdtemp(prefix='flipper_ws_', dir=memory)) / 'ws'
+    workspace = Path(tempfile.mkdtemp(prefix='flipper_ws_')) / 'ws'
     _copy_repository(workspace / 'src' / 'flipper_control')
     log = tempfile.TemporaryFile(mode='w+')
     # The Python3_EXECUTABLE hint is for these PyPI wheels only; a ROS install finds Python.

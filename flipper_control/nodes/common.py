@@ -128,6 +128,20 @@ def arrival_ns(node: Node, info: dict) -> int:
     return info.get('received_timestamp') or time.time_ns()
 
 
+def call_and_wait(client, request, timeout_s: float):
+    """Call a service from a thread the executor does not run; its answer, or None in time.
+
+    Waits on an event the executor sets, so the caller must not be the executor's thread.
+    """
+    future = client.call_async(request)
+    done = threading.Event()
+    future.add_done_callback(lambda _: done.set())
+    if not done.wait(timeout_s):
+        client.remove_pending_request(future)
+        return None
+    return future.result()
+
+
 def take_all(subscription, raw: bool = False) -> list[tuple]:
     """Take every queued message of a subscription: (message or bytes, info dict) each."""
     taken = []

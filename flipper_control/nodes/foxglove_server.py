@@ -29,6 +29,7 @@ from flipper_control.bag.reader import message_class
 from flipper_control.bag.recording import is_hidden
 from flipper_control.nodes.common import (
     arrival_ns,
+    call_and_wait,
     ConfigurationError,
     describe,
     ESTOP_REQUEST_TOPIC,
@@ -286,17 +287,17 @@ class FoxgloveServer(Node):
         client = self.create_client(Trigger, name, qos_profile=ESTOP_SERVICE_QOS)
         resolved = self.resolve_service_name(name)
 
-        def answered(future) -> None:
-            if future.result() is not None:
-                self.get_logger().info(f'Foxglove client called {resolved}: '
-                                       f'{future.result().message}')
+        def answered(response) -> None:
+            if response is not None:
+                self.get_logger().info(f'Foxglove client called {resolved}: {response.message}')
 
         def call(payload: bytes) -> bytes:
             deserialize_message(payload, Trigger.Request)   # raises on a malformed request
             if not client.service_is_ready():
                 raise RuntimeError(f'{resolved} is not available (is its node running?)')
             if name == 'estop':
-                client.call_async(Trigger.Request()).add_done_callback(answered)
+                client.call_async(Trigger.Request()).add_done_callback(
+                    lambda future: answered(future.result()))
                 return serialize_message(Trigger.Response(success=True, message=(
                     f'e-stop sent to {resolved}: estop_state shows the latch')))
             with self._waiting_lock:
@@ -313,14 +314,11 @@ class FoxgloveServer(Node):
 
     @staticmethod
     def _wait_for_answer(client, resolved: str, answered) -> Trigger.Response:
-        future = client.call_async(Trigger.Request())
-        done = threading.Event()
-        future.add_done_callback(lambda _: done.set())
-        if not done.wait(SERVICE_TIMEOUT_S):
-            client.remove_pending_request(future)
+        response = call_and_wait(client, Trigger.Request(), SERVICE_TIMEOUT_S)
+        if response is None:
             raise TimeoutError(f'{resolved} did not answer within {SERVICE_TIMEOUT_S:g} s')
-        answered(future)
-        return future.result()
+        answered(response)
+        return response
 
     def finish(self) -> None:
         self.view.stop()

@@ -8,13 +8,14 @@ discovery timer); get and set run on the Foxglove SDK's threads and wait on the 
 """
 
 from collections.abc import Iterable
-import threading
 
 from rcl_interfaces.msg import Parameter as ParameterMessage
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
+
+from flipper_control.nodes.common import call_and_wait
 
 CALL_TIMEOUT_S = 2.0
 ARRAY_OF = {ParameterType.PARAMETER_DOUBLE_ARRAY: float,
@@ -107,13 +108,5 @@ class RemoteParameters:
 
 
 def _call(client, request):
-    """Call a service and wait (on an event, not the executor) for the answer, or None."""
-    if not client.service_is_ready():
-        return None
-    future = client.call_async(request)
-    done = threading.Event()
-    future.add_done_callback(lambda _: done.set())
-    if not done.wait(CALL_TIMEOUT_S):
-        client.remove_pending_request(future)
-        return None
-    return future.result()
+    """Call a node's parameter service and wait for its answer; None if it is not there."""
+    return call_and_wait(client, request, CALL_TIMEOUT_S) if client.service_is_ready() else None
