@@ -4,9 +4,23 @@ No rclpy import: it runs before the first participant exists (the XML profile an
 transports are read when Fast DDS creates it), in nodes, tools and the test session.
 """
 
+import hashlib
 import os
+from pathlib import Path
+import socket
+import tempfile
+import xml.etree.ElementTree as ElementTree
 
 FASTDDS_PROFILE = 'fastdds_profile.xml'   # in config/: a participant's announcement period
+FASTDDS_XML_NAMESPACE = 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'
+# rmw_fastrtps's own for LOCALHOST: the participants per host that unicast discovery reaches.
+LOCALHOST_PEERS_RANGE = 32
+LOCALHOST_TRANSPORT_ID = 'flipper_control_udpv4'
+# The profile configure_dds chose, so that a child it is inherited by knows it is not the
+# user's: one that sets ROS_AUTOMATIC_DISCOVERY_RANGE or ROS_STATIC_PEERS of its own gets
+# a profile to match them.
+CHOSEN_PROFILE = 'FLIPPER_CONTROL_DDS_PROFILE'
+PROFILE_VARIABLES = {'FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE'}
 
 
 def configure_dds(environ: dict = os.environ) -> None:
@@ -25,8 +39,86 @@ def configure_dds(environ: dict = os.environ) -> None:
 
     if environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
         return
-    if {'FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE'} & environ.keys():
+    chosen = environ.get(CHOSEN_PROFILE)
+    ours = chosen is not None and chosen == environ.get('FASTRTPS_DEFAULT_PROFILES_FILE')
+    if PROFILE_VARIABLES & environ.keys() and not ours:
         return   # the user's profile decides it all (Fast DDS 2.x, 3.x names)
-    environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(package_share() / 'config' / FASTDDS_PROFILE)
-    environ.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
+    if ours and environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') == 'SYSTEM_DEFAULT':
+        return   # inherited whole from one of our processes
+    profile = package_share() / 'config' / FASTDDS_PROFILE
     environ.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'ASYNCHRONOUS')
+    peers = _localhost_static_peers(environ)
+    if peers is None:
+        environ.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
+    else:
+        # rmw_fastrtps's LOCALHOST adds shared memory whatever FASTDDS_BUILTIN_TRANSPORTS
+        # says, and a port a killed process left cut new participants off (docs/deployment.md).
+        # The same discovery on UDPv4 alone, in our profile; rmw must not see LOCALHOST then.
+        profile = write_localhost_profile(profile, peers)
+        environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SYSTEM_DEFAULT'
+    environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = environ[CHOSEN_PROFILE] = str(profile)
+
+
+def _localhost_static_peers(environ: dict) -> list[str] | None:
+    """Return ROS_STATIC_PEERS as IPv4 addresses under LOCALHOST discovery, else None.
+
+    None also when a peer does not resolve: rmw then reports it as it always does.
+    """
+    discovery_range = environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '')
+    if discovery_range != 'LOCALHOST' and not (
+            discovery_range == '' and environ.get('ROS_LOCALHOST_ONLY') == '1'):
+        return None
+    names = [name.strip() for name in environ.get('ROS_STATIC_PEERS', '').split(';')]
+    try:
+        return [socket.gethostbyname(name) for name in names if name]
+    except OSError:
+        return None
+
+
+def localhost_profile_text(profile: Path, peers: list[str]) -> str:
+    """Return our profile with rmw_fastrtps's LOCALHOST discovery on UDPv4 alone.
+
+    As rmw does: no multicast (a unicast metatraffic locator stops the default one), and
+    unicast announcements to participants 0-31 at 127.0.0.1 and at each static peer.
+    """
+    ElementTree.register_namespace('', FASTDDS_XML_NAMESPACE)
+    tree = ElementTree.parse(profile)
+
+    def element(parent: ElementTree.Element, tag: str, text: str | None = None):
+        child = ElementTree.SubElement(parent, f'{{{FASTDDS_XML_NAMESPACE}}}{tag}')
+        child.text = text
+        return child
+
+    profiles = tree.getroot()
+    descriptors = ElementTree.Element(f'{{{FASTDDS_XML_NAMESPACE}}}transport_descriptors')
+    profiles.insert(0, descriptors)   # Fast DDS resolves userTransports while it parses
+    descriptor = element(descriptors, 'transport_descriptor')
+    element(descriptor, 'transport_id', LOCALHOST_TRANSPORT_ID)
+    element(descriptor, 'type', 'UDPv4')
+    element(descriptor, 'maxInitialPeersRange', str(LOCALHOST_PEERS_RANGE))
+    rtps = profiles.find(f'.//{{{FASTDDS_XML_NAMESPACE}}}rtps')
+    element(element(rtps, 'userTransports'), 'transport_id', LOCALHOST_TRANSPORT_ID)
+    element(rtps, 'useBuiltinTransports', 'false')
+    builtin = rtps.find(f'{{{FASTDDS_XML_NAMESPACE}}}builtin')
+    element(element(element(builtin, 'metatrafficUnicastLocatorList'), 'locator'), 'udpv4')
+    initial_peers = element(builtin, 'initialPeersList')
+    for address in ['127.0.0.1', *peers]:
+        element(element(element(initial_peers, 'locator'), 'udpv4'), 'address', address)
+    return ElementTree.tostring(profiles, encoding='unicode', xml_declaration=True)
+
+
+def write_localhost_profile(profile: Path, peers: list[str]) -> Path:
+    """Write localhost_profile_text where every process of this user finds it; return it.
+
+    Named by its content, and written whole before it appears (os.replace), so processes
+    starting together never read each other's half-written file.
+    """
+    text = localhost_profile_text(profile, peers)
+    folder = Path(tempfile.gettempdir()) / f'flipper_control-dds-{os.getuid()}'
+    folder.mkdir(mode=0o700, exist_ok=True)
+    path = folder / f'localhost-{hashlib.sha256(text.encode()).hexdigest()[:16]}.xml'
+    if not path.exists():
+        partial = folder / f'.{path.name}.{os.getpid()}'
+        partial.write_text(text)
+        os.replace(partial, path)
+    return path
