@@ -42,11 +42,12 @@ class Swimmer:
         """Return the robot's name for a relative topic or service (the test node is at /)."""
         return f'{self.namespace}/{relative}' if self.namespace else relative
 
-    def ready(self) -> 'Swimmer':
-        spin_until(self.node, lambda: self.diagnostics.get('active') == 'True', 60.0,
+    def ready(self, patience: float = 1.0) -> 'Swimmer':
+        """Wait for the set, idle and parked; patience scales the waits (SCHED_IDLE sets)."""
+        spin_until(self.node, lambda: self.diagnostics.get('active') == 'True', 60.0 * patience,
                    'servo_driver active under bringup')
-        wait_for_action(self.swim, self.node, Swim, self.name('flipper/swim'), 30.0)
-        wait_for_service(self.set_gait, 30.0)
+        wait_for_action(self.swim, self.node, Swim, self.name('flipper/swim'), 30.0 * patience)
+        wait_for_service(self.set_gait, 30.0 * patience)
         self.call(GaitParams(mode=GaitParams.MODE_STOP))
         spin_until(self.node, lambda: self.states and self.states[-1].phase == 0, 10.0, 'idle')
         spin_until(self.node, lambda: len(self.mock) > 5, 10.0, 'mock/joint_states flowing')

@@ -81,9 +81,14 @@ def fleet(tmp_path_factory):
         process.stop(timeout=10.0)
 
 
+# The fleet runs beside the timed tests under SCHED_IDLE: while they load both cores its
+# processes get no CPU at all (vmstat: 0 % idle for up to a minute), so it waits longer.
+PATIENCE = 2.0
+
+
 @pytest.fixture
 def robots(fleet, fleet_swimmers) -> dict[str, Swimmer]:
-    return {robot: swimmer.ready() for robot, swimmer in fleet_swimmers.items()}
+    return {robot: swimmer.ready(PATIENCE) for robot, swimmer in fleet_swimmers.items()}
 
 
 @pytest.fixture(scope='module')

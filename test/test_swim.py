@@ -65,8 +65,10 @@ def test_three_strokes_on_the_mock(swimmer):
     assert phases[:9] == [PUSH, GLIDE, RECOVER] * 3
     swimming = [(t, p) for t, p in starts if p][:9]
     durations = {PUSH: SERVO_PUSH_S, GLIDE: 0.3, RECOVER: 0.4}
+    # 2.5 ticks of the 50 Hz gait: a boundary seen at a late tick (the suite's other worker
+    # loads both cores; 0.033 s seen once in a fresh clone's run).
     for (t0, phase), (t1, _) in zip(swimming, swimming[1:]):
-        assert t1 - t0 == pytest.approx(durations[phase], abs=0.03), phase
+        assert t1 - t0 == pytest.approx(durations[phase], abs=0.05), phase
     assert {f.stroke for f in feedback} >= {1, 2, 3}
     spreads = [p[LEFT] for _, p in swimmer.reported if not math.isnan(p[LEFT])]
     swings = [p['left_swing'] for _, p in swimmer.reported if not math.isnan(p['left_swing'])]
