@@ -8,6 +8,11 @@
   so `flipperctl stop` waited 2.5-3.0 s for a service it had already been told of; at
   0.5 s it waits at most 0.5 s (docs/benchmarks.md, "Service discovery").
 
+  sendSocketBufferSize, listenSocketBufferSize: 1 MiB, not the system's 208 KiB default.
+  With UDP alone, a burst (a bringup starting, a tool joining) overflowed receive buffers
+  while the host was busy: /proc/net/snmp RcvbufErrors rose and discovery or a service
+  reply waited for a resend. The kernel caps them at net.core.[rw]mem_max.
+
   leaseDuration: how long others keep a participant that went silent (Fast DDS default
   20 s). A killed process (SIGKILL, a dropped link) leaves its readers matched until then:
   gait_phase ends a Swim goal whose client is gone once its feedback reader is gone, so
@@ -16,6 +21,8 @@
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="flipper_control_participant" is_default_profile="true">
     <rtps>
+      <sendSocketBufferSize>1048576</sendSocketBufferSize>
+      <listenSocketBufferSize>1048576</listenSocketBufferSize>
       <builtin>
         <discovery_config>
           <leaseDuration>

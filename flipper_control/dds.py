@@ -97,6 +97,11 @@ def localhost_profile_text(profile: Path, peers: list[str]) -> str:
     element(descriptor, 'type', 'UDPv4')
     element(descriptor, 'maxInitialPeersRange', str(LOCALHOST_PEERS_RANGE))
     rtps = profiles.find(f'.//{{{FASTDDS_XML_NAMESPACE}}}rtps')
+    for tag, size_tag in (('sendBufferSize', 'sendSocketBufferSize'),
+                          ('receiveBufferSize', 'listenSocketBufferSize')):
+        size = rtps.find(f'{{{FASTDDS_XML_NAMESPACE}}}{size_tag}')
+        if size is not None:   # our profile's socket buffers, on our own transport too
+            element(descriptor, tag, size.text)
     element(element(rtps, 'userTransports'), 'transport_id', LOCALHOST_TRANSPORT_ID)
     element(rtps, 'useBuiltinTransports', 'false')
     builtin = rtps.find(f'{{{FASTDDS_XML_NAMESPACE}}}builtin')
