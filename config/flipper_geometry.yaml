@@ -37,6 +37,8 @@ water:
   incidence_angle_rad: 1.5707963267948966   # gamma, flow normal to the flipper surface
   flow_form: relative           # relative: forces from UM - Va (the CFD's zero at Va = UM);
                                 # literal: eqs. 21-23 as printed (thrust from UM alone)
+  current_acts_on: body_and_flippers   # or flippers: section 6.3's "the same distance as
+                                # still water while Va < UM" needs the current off the body
 
 body:                            # simple body model of the stroke model (not in the paper)
   mass_kg: 1.5
@@ -44,7 +46,13 @@ body:                            # simple body model of the stroke model (not in
   drag_coefficient: 0.9
   frontal_area_m2: 0.008
   flipper_lateral_offset_m: 0.07   # flipper force line from the body axis (yaw moment arm)
-  yaw_damping_nms_per_rad: 0.02    # yaw rate = mean yaw moment / yaw damping
+  # The hull, for yaw (the paper gives no size): a box of this length and beam whose
+  # draft is frontal_area_m2 / hull_beam_m (0.08 m). Yaw inertia (m + m_added)(L^2 + B^2)/12;
+  # cross-flow damping rho Cd T L^4 / 64 (N m s^2): the drag of each slice of the hull
+  # swinging sideways at r x, summed (docs/model.md, "stroke model").
+  hull_length_m: 0.30              # about three toe lengths
+  hull_beam_m: 0.10                # between the flipper pivots (2 x 0.07 less the mounts)
+  cross_flow_drag_coefficient: 1.0 # a flat-sided box broadside to the flow
 
 flipper_types:                   # the paper's comparison flippers (section 6.2; docs/model.md "S2")
   passive_folding:               # folds in recovery when drag beats the folding force

@@ -199,30 +199,31 @@ def test_distance_grows_with_spread_and_swing_rate():
 
 
 @pytest.mark.parametrize('water_speed', [0.0, 0.2])
-def test_fast_body_integration_matches_scipy_solve_ivp(water_speed):
+def test_the_coupled_body_integration_matches_scipy_solve_ivp(water_speed):
     from scipy.integrate import solve_ivp
 
     from flipper_control.model.body import body_drag_coefficient, moving_mass
-    from flipper_control.model.stroke import body_positions
+    from flipper_control.model.hydro import hydrodynamics
+    from flipper_control.model.stroke import coupled_track
 
     params = StrokeParams(math.radians(120), math.radians(120), 0.0, 0.8, 5.5, 2.0, 0.3)
     series = stroke_series(GEOMETRY, params, water_speed=water_speed)
     period = sum(params.durations)
-    force = series.net_force.sum(axis=0)
     mass = moving_mass(GEOMETRY)
     drag = body_drag_coefficient(GEOMETRY)
 
     def rates(t, state):
-        push = force[min(np.searchsorted(series.time, t % period, side='right') - 1,
-                         len(force) - 1)]
-        through = state[1] + water_speed     # the current drags the body (speed through water)
+        # The flippers' force from the flow they meet: the current plus the body's speed.
+        i = min(np.searchsorted(series.time, t % period, side='right') - 1, len(series.time) - 1)
+        through = state[1] + water_speed
+        hydro = hydrodynamics(GEOMETRY, series.area[:, i], series.omega[i], through)
+        push = float(np.sum(hydro.thrust - hydro.drag))
         return [state[1], (push - drag * through * abs(through)) / mass]
 
     edges = np.arange(4) * period
     reference = solve_ivp(rates, (0, edges[-1]), [0.0, 0.0], t_eval=edges, max_step=5e-4,
                           rtol=1e-8, atol=1e-11).y[0]
-    fast = body_positions(force, np.diff(series.time, append=period), 3, mass, drag,
-                          water_speed)
+    fast = coupled_track(GEOMETRY, series, 3, water_speed).position[::len(series.time)]
     assert fast[-1] > 0
     assert np.allclose(fast, reference, rtol=0.01, atol=1e-5)
 

@@ -21,10 +21,15 @@ from flipper_control.model.body import (
     moving_mass,
     SwimmingBody,
     velocity_step,
+    yaw_damping,
+    yaw_inertia,
 )
 from flipper_control.model.claims import (
     claims_markdown,
+    claims_summary,
     flow_form_claims,
+    flowing_water_claims,
+    MAGNITUDE_TOLERANCE,
     paper_claims,
     ranked,
     sensitivity_markdown,
@@ -39,6 +44,7 @@ pytestmark = pytest.mark.unit
 ROOT = Path(__file__).resolve().parents[1]
 RELATIVE = load_geometry()
 LITERAL = replace(RELATIVE, water=replace(RELATIVE.water, flow_form='literal'))
+FLIPPERS_ONLY = replace(RELATIVE, water=replace(RELATIVE.water, current_acts_on='flippers'))
 areas = st.floats(0.001, 0.02)
 rates = st.floats(0.5, 40.0)
 
@@ -176,6 +182,39 @@ def test_the_closing_spread_balances_drag_and_holding_force(drag_open):
         assert float(ratio) * drag_open == pytest.approx(holding, rel=0.02)
 
 
+def test_each_force_term_has_the_convention_docs_model_md_states():
+    # H5: the flipper k CD rho S U^2 (k = 1, the paper's eqs. 21-23), the body 1/2 rho CD A w^2.
+    water, body = RELATIVE.water, RELATIVE.body
+    area, um = 0.01, 1.5
+    thrust = float(hydrodynamics(RELATIVE, area, um / RELATIVE.swing_radius).thrust)
+    assert thrust == pytest.approx(water.drag_coefficient * water.density_kg_m3 * area * um**2)
+    assert body_drag_coefficient(RELATIVE) == pytest.approx(
+        0.5 * water.density_kg_m3 * body.drag_coefficient * body.frontal_area_m2)
+
+
+def test_the_hull_yaw_damping_sums_the_cross_flow_drag_of_its_slices():
+    body, rate = RELATIVE.body, 2.0
+    draft = body.frontal_area_m2 / body.hull_beam_m
+    x = np.linspace(-body.hull_length_m / 2, body.hull_length_m / 2, 20001)
+    slices = 0.5 * RELATIVE.water.density_kg_m3 * body.cross_flow_drag_coefficient * draft * (
+        rate * x) * np.abs(rate * x) * x   # each slice's drag times its arm
+    assert yaw_damping(RELATIVE) * rate**2 == pytest.approx(np.trapezoid(slices, x), rel=1e-6)
+    assert yaw_inertia(RELATIVE) == pytest.approx(
+        moving_mass(RELATIVE) * (body.hull_length_m**2 + body.hull_beam_m**2) / 12)
+
+
+def test_an_open_flipper_drags_the_moving_body_in_the_glide():
+    # The body's own speed is in the flipper's flow: gliding at 0.5 m/s, open drags, closed not.
+    from flipper_control.model.evaluate import ModelTable
+
+    table = ModelTable(RELATIVE, samples=257)
+    open_drag = table.clipped_net_force(RELATIVE.servo_max, 0.0, 0.5)
+    assert open_drag < 0 and table.clipped_net_force(0.0, 0.0, 0.5) == 0.0
+    open_swim, closed_swim = (ex.recovery_cases(RELATIVE)[key] for key in ('open_still',
+                                                                          'closed_still'))
+    assert open_swim < closed_swim
+
+
 def test_ties_are_shown_not_hidden():
     assert ranked([3.0, 2.0, 2.0, 1.0], ('a', 'b', 'c', 'd')) == 'a 3 > b 2 = c 2 > d 1'
 
@@ -190,7 +229,32 @@ def test_docs_model_tables_match_the_code():
     doc = (ROOT / 'docs' / 'model.md').read_text()
     assert claims_markdown(list(_paper_claims())) in doc
     assert claims_markdown(flow_form_claims(LITERAL)) in doc
+    assert claims_markdown(flowing_water_claims(FLIPPERS_ONLY)) in doc
+    assert claims_summary(list(_paper_claims())) in doc
     assert sensitivity_markdown(RELATIVE) in doc
+
+
+def test_every_verdict_agrees_with_its_numbers_and_the_tolerance():
+    checked = 0
+    for claim in _paper_claims():
+        if claim.numbers is None:
+            continue
+        model, paper = claim.numbers
+        within = abs(model / paper - 1) <= MAGNITUDE_TOLERANCE
+        assert ('yes: within' in claim.verdict) == within, claim
+        if not within:
+            expected = 'partly: sign' if model * paper > 0 else 'no'
+            assert expected in claim.verdict, claim
+        checked += 1
+    assert checked >= 20
+
+
+def test_the_claims_summary_counts_the_verdicts():
+    claims = list(_paper_claims())
+    summary = claims_summary(claims)
+    assert summary.startswith(f'{len(claims)} rows: ')
+    yes = sum(c.verdict.startswith('yes') for c in claims)
+    assert f'{yes} yes' in summary.split(' (')[0]
 
 
 def test_every_claim_has_a_verdict():

@@ -74,7 +74,8 @@ def _integrated(geometry, shafts: list[JointState]) -> float:
         if dt <= 0.0:   # the mock steps only forward
             continue
         body.step(dt, *(table.clipped_net_force(after.position[s], (
-            after.position[w] - before.position[w]) / dt) for s, w in zip(spread, swing)))
+            after.position[w] - before.position[w]) / dt, flow)
+            for s, w, flow in zip(spread, swing, body.flows())))
     return body.pose.x
 
 

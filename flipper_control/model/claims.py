@@ -15,7 +15,7 @@ from scipy.optimize import least_squares
 from flipper_control.model import experiments as ex
 from flipper_control.model.area import sub_areas, tip_gaps
 from flipper_control.model.geometry import Geometry
-from flipper_control.model.hydro import hydrodynamics, swing_speed
+from flipper_control.model.hydro import hydrodynamics, reynolds, swing_speed
 from flipper_control.model.kinematics import spread_angle, sub_spread_angles
 from flipper_control.model.membrane import elongations, membrane_state
 from flipper_control.model.stroke import FLIPPER_TYPES
@@ -29,7 +29,7 @@ NAMES = ('S1', 'S2', 'S3', 'S4')
 GAP_NAMES = ('a-b', 'b-c', 'c-e', 'e-f')
 PAPER_SUB_AREA_ORDER = (2, 3, 1, 0)            # S3 > S4 > S2 > S1
 PAPER_GAP_ORDER = (2, 3, 1, 0)                 # c-e > e-f > b-c > a-b
-PAPER_ELONGATION_MM = (36.0, 46.2, 85.0, 75.0)    # A-5; e and f garbled as printed
+PAPER_ELONGATION_MM = (36.0, 46.2, 85.0, 75.0)    # A-5, at full spread
 PAPER_TOE_TORQUE_KG_CM = (2.7, 4.2, 4.2, 2.7)     # A-2
 PAPER_END_FORCE_N = (4.15, 6.0, 6.0, 4.15)        # A-3
 PAPER_CFD_SPREAD_PA = (450.12 - 308.56, 536.23 - 217.33, 642.15 - 120.65, 769.02 - 60.12,
@@ -41,9 +41,12 @@ PAPER_FLOW_CM = {'still': 17.0, 'slow': 17.0, 'fast': 0.0, 'fast_wide': 20.0,
 PAPER_RECOVERY_CM = {'closed_still': 23.0, 'closed_flowing': 23.0, 'open_still': -10.0,
                      'open_flowing': -20.0}         # fig. 21, keys of recovery_cases
 PAPER_STATIC_CM = 140.0                          # 155 deg at 20 rad/s
+PAPER_STROKES_TO_STATIC = 3                      # what 140 cm and 6.3's 17 cm stroke fit
 PAPER_TYPE_RATIOS = (1.0, 1.6, 1.9)              # active / fixed, folding, spring at 20 rad/s
 PAPER_TYPE_ORDER = ('active', 'fixed', 'passive_folding', 'passive_spring')
 RADII_M = (0.02, 0.07, 0.09, 0.12)               # the swing-radius sensitivity columns
+# The round-2 table (docs/model.md at 373903f, 64 rows): its verdicts' first words.
+ROUND_2_COUNTS = {'yes': 38, 'partly': 4, 'no': 21, 'used': 1}
 
 
 @dataclass(frozen=True)
@@ -54,6 +57,9 @@ class Claim:
     model: str
     residual: str
     verdict: str
+    # (model, paper) of a magnitude row, same unit: test_model_physics checks the verdict
+    # against them and MAGNITUDE_TOLERANCE. Not printed.
+    numbers: tuple[float, float] | None = None
 
 
 def ranked(values, names) -> str:
@@ -78,13 +84,28 @@ def strictly_descending(values, order, tolerance: float = TIE_TOLERANCE) -> bool
 
 
 def magnitude(model: float, paper: float) -> tuple[str, str]:
-    """(residual, verdict) of a model value against a paper value (same unit)."""
+    """(residual, verdict) of a model value against a paper value (same unit).
+
+    yes only within MAGNITUDE_TOLERANCE; the right sign alone is "partly: sign".
+    """
     if paper == 0.0:
         return f'{model:+.3g}', 'yes' if model == 0 else 'no'
     ratio = model / paper
-    verdict = 'yes: within 25 %' if abs(ratio - 1) <= MAGNITUDE_TOLERANCE else \
-        f'no: model / paper = {ratio:.2f}'
+    if abs(ratio - 1) <= MAGNITUDE_TOLERANCE:
+        verdict = 'yes: within 25 %'
+    elif ratio > 0:
+        verdict = f'partly: sign; model / paper = {ratio:.2f}'
+    else:
+        verdict = f'no: model / paper = {ratio:.2f}'
     return f'{model - paper:+.3g}', verdict
+
+
+def measured(section: str, claim: str, paper_text: str, model_text: str, model: float,
+             paper: float, unit: str = '') -> Claim:
+    """Return a magnitude row: residual and verdict from magnitude(), the numbers kept."""
+    residual, verdict = magnitude(model, paper)
+    return Claim(section, claim, paper_text, model_text, f'{residual} {unit}'.strip(),
+                 verdict, (model, paper))
 
 
 def fit_pivot_offset(geometry: Geometry) -> float:
@@ -162,19 +183,29 @@ def _geometry_claims(geometry: Geometry) -> list[Claim]:
               f'no: 1 = 4 > 2 = 3 needs a gear ratio above 2, printed {geometry.gear_ratio:g}'),
         Claim('5.1', 'toe-tip gap order at servo 90 deg (mm)', 'c-e > e-f > b-c > a-b',
               ranked(gaps_mm, GAP_NAMES), '-', 'yes' if gaps_ok else 'no: b-c and e-f swap'),
+        _growth_claim(geometry),
     ] + _elongation_claims(geometry) + _torque_claims(geometry)
 
 
+def _growth_claim(geometry: Geometry) -> Claim:
+    """5.1: area, spread and every toe-tip gap grow with the servo angle."""
+    servo = np.linspace(0.0, geometry.servo_max, 91)
+    grows = {name: bool(np.all(np.diff(values, axis=0) > 0)) for name, values in (
+        ('area', sub_areas(geometry, servo).sum(axis=-1)), ('spread', spread_angle(
+            geometry, servo)), ('gaps', tip_gaps(geometry, servo)))}
+    return Claim('5.1', 'area, spread and toe-tip gaps grow with the servo angle (0-90 deg)',
+                 'grow', ', '.join(f'{name} {"grows" if up else "does not grow"}'
+                                   for name, up in grows.items()), '-',
+                 'yes' if all(grows.values()) else 'no')
+
+
 def _elongation_claims(geometry: Geometry) -> list[Claim]:
+    """A-5's "0 < dL <= X": dL over the servo travel, so X is the value at full spread."""
     elong_mm = elongations(geometry, geometry.servo_max) * 1e3
-    rows = []
-    for name, model, bound in zip(GAP_NAMES, elong_mm, PAPER_ELONGATION_MM):
-        garbled = ' (garbled)' if bound in PAPER_ELONGATION_MM[2:] else ''
-        rows.append(Claim('App. 3', f'elongation {name} at servo 90 deg (A-5)',
-                          f'<= {bound:g} mm{garbled}', f'{model:.1f} mm',
-                          f'{model - bound:+.1f} mm',
-                          'yes: within the bound' if model <= bound else 'no: beyond the bound'))
-    return rows
+    return [measured('App. 3', f'elongation {name} at servo 90 deg (A-5, the top of '
+                     '0 < dL <= X)', f'{bound:g} mm', f'{model:.1f} mm', float(model), bound,
+                     'mm')
+            for name, model, bound in zip(GAP_NAMES, elong_mm, PAPER_ELONGATION_MM)]
 
 
 def _torque_claims(geometry: Geometry) -> list[Claim]:
@@ -202,6 +233,29 @@ def _torque_claims(geometry: Geometry) -> list[Claim]:
     ]
 
 
+def _reynolds_claims(geometry: Geometry) -> list[Claim]:
+    """Section 4: CD = 1 for Re < 2e5 at D = 140 mm; the model's experiments against it."""
+    water = geometry.water
+    rates = sorted({ex.CFD_RATE, *ex.SWING_RATES, ex.FLOW_RATE, ex.TURN_RATE, 30.0})
+    re = {w: float(reynolds(geometry, swing_speed(geometry, w))) for w in rates}
+    above = [w for w in rates if re[w] >= water.reynolds_limit]
+    servo = np.linspace(geometry.servo_max / 90, geometry.servo_max, 90)
+    width = 2 * max(geometry.toe_a, geometry.toe_b, geometry.toe_e, geometry.toe_f) * np.sin(
+        np.minimum(spread_angle(geometry, servo), math.pi) / 2)
+    return [
+        Claim('4', 'flipper width D for Re', '140 mm', f'{geometry.flipper_width * 1e3:.0f} mm '
+              f'used; the fan spans {float(width.max()) * 1e3:.0f} mm at full spread', '-',
+              'partly: the 140 mm is used; the modelled fan is wider'),
+        Claim('4', f'Re < {water.reynolds_limit:.0e}, so CD = {water.drag_coefficient:g}',
+              "holds at the experiments' speeds",
+              '; '.join(f'{w:g} rad/s {re[w]:.2g}' for w in rates),
+              f'above at {", ".join(f"{w:g}" for w in above)} rad/s' if above else '-',
+              (f'no: the swims at {", ".join(f"{w:g}" for w in above)} rad/s run above the '
+               f'limit; CD {water.drag_coefficient_above_limit:g} kept there (no data)')
+              if above else 'yes'),
+    ]
+
+
 def _fig14_claims(geometry: Geometry) -> list[Claim]:
     spreads = np.radians(np.linspace(1.0, 180.0, 180))
     area = sub_areas(geometry, spreads / 2).sum(axis=-1)
@@ -213,6 +267,17 @@ def _fig14_claims(geometry: Geometry) -> list[Claim]:
     beyond = np.array([float(hydrodynamics(geometry, full, 10.0, um10 + d).drag)
                        for d in (0.1, 0.2)])
     wider = float(hydrodynamics(geometry, area[59], 10.0, um10 + 0.2).drag)
+    half = {w: float(hydrodynamics(geometry, full, w, 0.5 * float(swing_speed(geometry, w)))
+                     .thrust / hydrodynamics(geometry, full, w).thrust) for w in (10.0, 30.0)}
+
+    def no_drag(omega: float, um: float) -> str:
+        if max(below) != 0:
+            return 'no'
+        if abs(half[omega] - 1) <= MAGNITUDE_TOLERANCE:
+            return 'yes'
+        return (f'partly: no drag term, but the push at Va = 0.5 UM is {half[omega]:.0%} of '
+                'still water')
+
     return [
         Claim('5.2', 'thrust at Va = 0 grows with spread, maximum at 180 deg (10, 20, 30 rad/s)',
               'fig. 14(a), curves', f'{thrust[20.0][-1]:.2f} N at 180 deg, 20 rad/s', '-',
@@ -221,9 +286,9 @@ def _fig14_claims(geometry: Geometry) -> list[Claim]:
               f'x {thrust[30.0][-1] / thrust[10.0][-1]:.2f} from 10 to 30 rad/s', '-',
               'yes: as UM^2 (eq. 21)'),
         Claim('5.2', 'no drag while Va <= UM at 10 rad/s', '"0.2" (garbled units)',
-              f'UM = {um10:.2f} m/s', '-', 'yes' if max(below) == 0 else 'no'),
+              f'UM = {um10:.2f} m/s', '-', no_drag(10.0, um10)),
         Claim('5.2', 'no drag while Va <= UM at 30 rad/s (fig. 14(b))', '"0.6", 3 x the 10 rad/s',
-              f'UM = {um30:.2f} m/s', f'x {um30 / um10:.2f}', 'yes'),
+              f'UM = {um30:.2f} m/s', f'x {um30 / um10:.2f}', no_drag(30.0, um30)),
         Claim('5.2', 'drag beyond UM parabolic, grows with spread', 'fig. 14(b), curves',
               f'x {beyond[1] / beyond[0]:.2f} for 2 x (Va - UM); 60 deg / 180 deg '
               f'{wider / beyond[1]:.2f}', '-',
@@ -256,18 +321,21 @@ def _cfd_claims(geometry: Geometry) -> list[Claim]:
     rows = []
     for spread, paper, model in zip(ex.CFD_SPREADS_DEG, PAPER_CFD_SPREAD_PA,
                                     ex.cfd_spread_sweep(geometry)):
-        residual, verdict = magnitude(model, paper)
-        rows.append(Claim('App. 4', f'back - front pressure, {spread:g} deg, 10 rad/s',
-                          f'{paper:.1f} Pa', f'{model:.1f} Pa', residual, verdict))
+        rows.append(measured('App. 4', f'back - front pressure, {spread:g} deg, 10 rad/s',
+                             f'{paper:.1f} Pa', f'{model:.1f} Pa', float(model), paper, 'Pa'))
     rows[0] = replace(rows[0], verdict=rows[0].verdict + "; the model's pressure does not "
                       'depend on the spread, its force does')
     um = ex.CFD_SWEEP_UM
     for va, paper, model in zip(ex.CFD_SWEEP_VA, PAPER_CFD_CURRENT_PA,
                                 ex.cfd_current_sweep(geometry)):
-        sign = 'yes: sign' if np.sign(round(model, 6)) == np.sign(round(paper)) else 'no: sign'
-        rows.append(Claim('App. 4', f'back - front pressure, 100 deg, UM {um:g}, Va {va:g} m/s',
-                          f'{paper:.1f} Pa', f'{model:.1f} Pa', f'{model - paper:+.1f} Pa',
-                          sign if abs(va - um) > 1e-9 else sign.replace('sign', 'zero')))
+        claim = f'back - front pressure, 100 deg, UM {um:g}, Va {va:g} m/s'
+        if abs(va - um) < 1e-9:   # the paper's -0.07 Pa is its zero crossing
+            rows.append(Claim('App. 4', claim, f'{paper:.1f} Pa', f'{model:.1f} Pa',
+                              f'{model - paper:+.1f} Pa', 'yes: zero' if abs(model) < 1.0
+                              else 'no: zero'))
+        else:
+            rows.append(measured('App. 4', claim, f'{paper:.1f} Pa', f'{model:.1f} Pa',
+                                 float(model), paper, 'Pa'))
     crossing = ex.zero_force_current(geometry, 100.0, 15.0) / float(swing_speed(geometry, 15.0))
     rows.append(Claim('5.2', f'zero net push force ({geometry.water.flow_form} form), '
                       '100 deg, 15 rad/s', 'at Va = UM (fig. 15(c), fig. 20(iii))',
@@ -286,13 +354,23 @@ def _static_claims(geometry: Geometry) -> list[Claim]:
                                                                  value > distances[i, j - 1])
             paper, residual, verdict = 'grows with spread and omega', '-', \
                 'yes: trend' if trend else 'no: trend'
+            numbers = None
             if (spread, omega) == (155.0, 20.0):
                 paper = f'{PAPER_STATIC_CM:g} cm (strokes not given)'
                 residual, magnitude_verdict = magnitude(value, PAPER_STATIC_CM)
                 verdict += f'; {magnitude_verdict}'
+                numbers = (float(value), PAPER_STATIC_CM)
             rows.append(Claim('6.1', f'distance, {spread:g} deg at {omega:g} rad/s, '
                               f'{ex.SWIM_STROKES} strokes', paper, f'{value:.1f} cm',
-                              residual, verdict))
+                              residual, verdict, numbers))
+    reach = ex.strokes_to_reach(geometry, 155.0, 20.0, PAPER_STATIC_CM / 100)
+    rows.append(Claim('6.1', f'strokes to reach {PAPER_STATIC_CM:g} cm, 155 deg at 20 rad/s',
+                      f'about {PAPER_STROKES_TO_STATIC} (140 cm over the 17 cm stroke of 6.3 '
+                      'at a wider, faster swing; the count is not given)',
+                      f'{reach}' if reach else f'more than {ex.MOST_STROKES}',
+                      f'{reach - PAPER_STROKES_TO_STATIC:+d}' if reach else '-',
+                      'yes: within 1 stroke' if reach and abs(reach - PAPER_STROKES_TO_STATIC)
+                      <= 1 else 'no'))
     return rows
 
 
@@ -321,6 +399,11 @@ def _type_claims(geometry: Geometry) -> list[Claim]:
                           'active > fixed > folding > spring', ranked(columns[:, j], names),
                           '-', 'yes' if same else 'partly: active first' if np.argmax(
                               columns[:, j]) == 0 else 'no'))
+    faster = bool(np.all(np.diff(columns, axis=1) > 0))
+    rows.append(Claim('6.2', 'every type swims farther at a higher omega (13, 16, 20 rad/s)',
+                      'farther', ', '.join(f'{n} {" < ".join(f"{v:.3g}" for v in row)}'
+                                           for n, row in zip(names, columns)), '-',
+                      'yes' if faster else 'no'))
     ratios = columns[0] / columns[1:]
     last = ratios[:, -1]
     rows.append(Claim('6.2', 'efficiency active / fixed, folding, spring at 20 rad/s',
@@ -350,16 +433,16 @@ def _ratio_verdict(ratios: np.ndarray) -> str:
     return 'no: smaller than either reading'
 
 
-def _flow_claims(geometry: Geometry) -> list[Claim]:
+def flowing_water_claims(geometry: Geometry) -> list[Claim]:
+    """Return section 6.3's rows (figs. 20 and 21): they change with water.current_acts_on."""
     slow, fast = ex.flow_currents(geometry)
     stall, um = ex.stall_current(geometry), float(swing_speed(geometry, ex.FLOW_RATE))
     push = {key: value * 100 for key, value in ex.flowing_water(geometry).items()}
     still = push['still']
-    residual, verdict = magnitude(still, PAPER_FLOW_CM['still'])
     slow_residual, slow_verdict = magnitude(push['slow'], still)
     rows = [
-        Claim('6.3', '45 deg at 15 rad/s, still water, one stroke', '17 cm', f'{still:.1f} cm',
-              residual, verdict),
+        measured('6.3', '45 deg at 15 rad/s, still water, one stroke', '17 cm',
+                 f'{still:.1f} cm', still, PAPER_FLOW_CM['still'], 'cm'),
         Claim('6.3', f'the same, Va = {ex.SLOW_FLOW:g} UM', 'the same as still water',
               f'{push["slow"]:.1f} cm at {slow:.2f} m/s', slow_residual,
               slow_verdict.replace('yes', 'yes: same').replace('no', 'no: the current drags '
@@ -368,15 +451,14 @@ def _flow_claims(geometry: Geometry) -> list[Claim]:
               f'{stall:.3f} m/s = {stall / um:.3f} UM', '-', 'yes' if stall >= um else
               "no: the current's drag on the body stops it first"),
         Claim('6.3', f'the same, Va = {ex.FAST_FLOW:g} UM', '0 cm (no forward swim)',
-              f'{push["fast"]:.1f} cm at {fast:.2f} m/s', '-',
-              'yes: no forward swim' if push['fast'] <= 0 else 'no'),
-        Claim('6.3', f'spread raised to {ex.FLOW_WIDE_DEG:g} deg, Va = {ex.FAST_FLOW:g} UM',
-              '20 cm',
-              f'{push["fast_wide"]:.1f} cm', *magnitude(push['fast_wide'],
-                                                         PAPER_FLOW_CM['fast_wide'])),
-        Claim('6.3', f'UM raised to {ex.FAST_FLOW:g} Va, Va = {ex.FAST_FLOW:g} UM', '25 cm',
-              f'{push["fast_swing"]:.1f} cm', *magnitude(push['fast_swing'],
-                                                          PAPER_FLOW_CM['fast_swing'])),
+              f'{push["fast"]:.1f} cm at {fast:.2f} m/s', f'{push["fast"]:+.1f} cm',
+              _standstill_verdict(push['fast'])),
+        measured('6.3', f'spread raised to {ex.FLOW_WIDE_DEG:g} deg, Va = {ex.FAST_FLOW:g} UM',
+                 '20 cm', f'{push["fast_wide"]:.1f} cm', push['fast_wide'],
+                 PAPER_FLOW_CM['fast_wide']),
+        measured('6.3', f'UM raised to {ex.FAST_FLOW:g} Va, Va = {ex.FAST_FLOW:g} UM', '25 cm',
+                 f'{push["fast_swing"]:.1f} cm', push['fast_swing'],
+                 PAPER_FLOW_CM['fast_swing']),
     ]
     recovery = {key: value * 100 for key, value in ex.recovery_cases(geometry).items()}
     for key, text in (('closed_still', 'closed, still water'),
@@ -384,17 +466,46 @@ def _flow_claims(geometry: Geometry) -> list[Claim]:
                       ('closed_flowing', f'closed, Va = {ex.SLOW_FLOW:g} UM'),
                       ('open_flowing', f'kept open, Va = {ex.SLOW_FLOW:g} UM')):
         value, paper = recovery[key], PAPER_RECOVERY_CM[key]
-        residual, verdict = magnitude(value, paper)
-        if np.sign(value) != np.sign(paper):
-            verdict = 'no: direction'
-        rows.append(Claim('6.3', f'glide + recovery after a 145 deg, 15 rad/s push: {text}',
-                          f'{paper:+g} cm', f'{value:+.1f} cm', residual, verdict))
+        rows.append(measured('6.3', f'glide + recovery after a 145 deg, 15 rad/s push: {text}',
+                             f'{paper:+g} cm', f'{value:+.1f} cm', value, paper))
     return rows
+
+
+def _standstill_verdict(distance_cm: float) -> str:
+    """Paper 0 cm: reproduced within MAGNITUDE_TOLERANCE of the still-water 17 cm stroke."""
+    if abs(distance_cm) <= MAGNITUDE_TOLERANCE * PAPER_FLOW_CM['still']:
+        return 'yes: within 25 % of the still-water stroke'
+    if distance_cm < 0:
+        return f'partly: no forward swim, but carried {-distance_cm:.1f} cm back'
+    return 'no: it swims forward'
+
+
+def unmodelled_claims() -> list[Claim]:
+    """Return the paper's claims the model does not compute or reads otherwise, with why."""
+    back = 'back ~710 Pa while Va < UM (413, 352 Pa beyond); front 210-711, 1106, 1310 Pa'
+    return [
+        Claim('App. 4', 'front and back pressures of the current sweep, separately', back,
+              'their difference only', '-', 'no: not modelled (force = difference x area)'),
+        Claim('App. 4', 'front and back pressures of the spread sweep', 'back 450 -> 880 Pa, '
+              'front 309 -> -10 Pa (20 -> 180 deg)', 'their difference only', '-',
+              'no: not modelled'),
+        Claim('3.3', 'eq. 19 with its factor 1/M_i', '4-6 N toe end forces',
+              'the factor dropped', 'with it lambda ~ 200 for 4-6 N',
+              'no: read without 1/M_i (docs/model.md, M1)'),
+        Claim('App. 2', 'fig. 12: initial membrane length over the gap', 'a miniature arc, '
+              'maxima at A, B, E, F', 'DeltaL1 / (lambda* - 1): a straight line', '-',
+              'no: not modelled as an arc'),
+        Claim('App. 2', 'fig. 13: a too-short membrane fails near 42 mm', 'failure near 42 mm',
+              'no failure criterion', '-', 'no: not modelled'),
+        Claim('App. 2', 'fig. 11: the elongation limit grows with thickness and initial length; '
+              'thickness costs more force than length', 'trends', 'one thickness, one length '
+              'rule', '-', 'no: not modelled'),
+    ]
 
 
 def flow_form_claims(geometry: Geometry) -> list[Claim]:
     """Return the rows that change with water.flow_form: the CFD sweeps, flowing water."""
-    return _cfd_claims(geometry) + _flow_claims(geometry)
+    return _cfd_claims(geometry) + flowing_water_claims(geometry)
 
 
 def experiment_claims(geometry: Geometry) -> list[Claim]:
@@ -406,7 +517,7 @@ def experiment_claims(geometry: Geometry) -> list[Claim]:
 def paper_claims(geometry: Geometry) -> list[Claim]:
     """Every quantitative claim of the paper, in the order of docs/model.md."""
     return (_geometry_claims(geometry) + _swing_radius_claims(geometry)
-            + experiment_claims(geometry))
+            + _reynolds_claims(geometry) + experiment_claims(geometry) + unmodelled_claims())
 
 
 def claims_markdown(claims: list[Claim]) -> str:
@@ -416,6 +527,17 @@ def claims_markdown(claims: list[Claim]) -> str:
     lines += [f'| {c.section} | {c.claim} | {c.paper} | {c.model} | {c.residual} | '
               f'{c.verdict} |' for c in claims]
     return '\n'.join(lines)
+
+
+def claims_summary(claims: list[Claim]) -> str:
+    """One line: how many rows are reproduced, partly, not, against the round-2 table."""
+    counts = {word: 0 for word in ROUND_2_COUNTS}
+    for claim in claims:
+        word = claim.verdict.split(':')[0].split(' ')[0]
+        counts[word] = counts.get(word, 0) + 1
+    return (f'{len(claims)} rows: ' + ', '.join(f'{counts[w]} {w}' for w in ROUND_2_COUNTS)
+            + f' (round 2: {sum(ROUND_2_COUNTS.values())} rows: '
+            + ', '.join(f'{n} {w}' for w, n in ROUND_2_COUNTS.items()) + ')')
 
 
 def sensitivity_markdown(geometry: Geometry, radii: tuple[float, ...] = RADII_M) -> str:

@@ -6,7 +6,6 @@ copies them across and `flipper_model eval --json` prints them (SI units).
 
 from bisect import bisect_right
 from dataclasses import asdict, dataclass
-import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -15,11 +14,10 @@ from flipper_control.model.area import sub_areas, tip_gaps
 from flipper_control.model.errors import checked_array
 from flipper_control.model.geometry import Geometry
 from flipper_control.model.hydro import (
-    drag_coefficient,
     hydrodynamics,
     MAX_SWING_RATE_RAD_S,
     MAX_WATER_SPEED_M_S,
-    point_flow_speeds,
+    PointHydro,
 )
 from flipper_control.model.kinematics import (
     checked_servo,
@@ -93,10 +91,7 @@ class ModelTable:
                       for name in ('sub_areas', 'tip_gaps', 'tension', 'torque')}
         self._toe_rates = {side: toe_angles(geometry, 1.0, side).tolist() for side in SIDES}
         self._step = (geometry.servo_max - geometry.servo_min) / (samples - 1)
-        water = geometry.water
-        self._force_scale = (water.force_factor * water.density_kg_m3
-                             * math.sin(water.incidence_angle_rad))
-        self._re_scale = water.density_kg_m3 * geometry.flipper_width / water.viscosity_pa_s
+        self._hydro = PointHydro(geometry).forces
 
     def area_at(self, servo_angle: ArrayLike) -> NDArray:
         """Interpolated total area (m^2), vectorised."""
@@ -120,18 +115,6 @@ class ModelTable:
         index = min(bisect_right(self._grid_list, servo_angle) - 1, len(self._grid_list) - 2)
         return index, (servo_angle - self._grid_list[index]) / self._step
 
-    def _hydro(self, area: float, omega: float,
-               water_speed: float) -> tuple[float, float, float, float]:
-        """(UM, thrust, drag, Re) of hydro.hydrodynamics, for one point in plain floats."""
-        geometry = self.geometry
-        um = omega * geometry.swing_radius
-        thrust_speed, drag_speed = point_flow_speeds(geometry.water.flow_form, um, water_speed)
-        re = self._re_scale * max(abs(um), abs(water_speed))
-        scale = self._force_scale * float(drag_coefficient(geometry, np.float64(re))) * area \
-            if re >= geometry.water.reynolds_limit else \
-            self._force_scale * geometry.water.drag_coefficient * area
-        return um, scale * thrust_speed**2, scale * drag_speed**2, re
-
     def scalar_forces(self, servo_angle: float, omega: float,
                       water_speed: float = 0.0) -> tuple[float, float, float]:
         """(area, thrust, drag) for one point in plain Python (microseconds, no numpy)."""
@@ -140,18 +123,19 @@ class ModelTable:
         _, thrust, drag, _ = self._hydro(area, omega, water_speed)
         return area, thrust, drag
 
-    def clipped_net_force(self, servo_angle: float, omega: float,
-                          water_speed: float = 0.0) -> float:
+    def clipped_net_force(self, servo_angle: float, omega: float, flow: float = 0.0) -> float:
         """Net force thrust - drag (N) of a measured shaft, clipped into the model's domain.
 
         For a simulated body driven by servo shafts (the mock, and tests that re-drive it):
         a shaft may sit a hair beyond its travel, and a rate differentiated over a jittered
-        step may exceed MAX_SWING_RATE_RAD_S; neither should stop the body.
+        step may exceed MAX_SWING_RATE_RAD_S; neither should stop the body. flow (m/s): the
+        water the flipper meets (SwimmingBody.flows).
         """
         geometry = self.geometry
         servo = min(max(servo_angle, geometry.servo_min), geometry.servo_max)
         rate = min(max(omega, -MAX_SWING_RATE_RAD_S), MAX_SWING_RATE_RAD_S)
-        _, thrust, drag = self.scalar_forces(servo, rate, water_speed)
+        flow = min(max(flow, -MAX_WATER_SPEED_M_S), MAX_WATER_SPEED_M_S)
+        _, thrust, drag = self.scalar_forces(servo, rate, flow)
         return thrust - drag
 
     def side_estimate(self, servo_angle: float, omega: float, water_speed: float,

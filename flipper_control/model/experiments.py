@@ -17,12 +17,11 @@ from numpy.typing import NDArray
 from scipy.optimize import brentq
 
 from flipper_control.model.area import total_area
-from flipper_control.model.body import body_drag_coefficient, moving_mass
 from flipper_control.model.geometry import Geometry
 from flipper_control.model.hydro import hydrodynamics, swing_speed
 from flipper_control.model.kinematics import servo_from_spread
 from flipper_control.model.stroke import (
-    body_track,
+    coupled_track,
     FLIPPER_TYPES,
     predict_swim,
     stroke_series,
@@ -31,6 +30,7 @@ from flipper_control.model.stroke import (
 from flipper_control.phases import Phase
 
 SWIM_STROKES = 5
+MOST_STROKES = 20                        # strokes_to_reach gives up after these
 STATIC_SPREADS_DEG = (35.0, 85.0, 155.0)
 SWING_RATES = (13.0, 16.0, 20.0)                                # rad/s
 TURNS_DEG = ((20.0, 155.0), (20.0, 85.0), (20.0, 65.0))         # (left, right) at 20 rad/s
@@ -63,14 +63,17 @@ def static_water(geometry: Geometry) -> NDArray:
                       for omega in SWING_RATES] for spread in STATIC_SPREADS_DEG])
 
 
+def strokes_to_reach(geometry: Geometry, spread_deg: float, omega: float,
+                     distance: float) -> int | None:
+    """Return the strokes from rest that first reach distance (m), None within MOST_STROKES."""
+    positions = predict_swim(geometry, _both(spread_deg, omega), MOST_STROKES).stroke_positions
+    return next((count for count, x in enumerate(positions) if x >= distance), None)
+
+
 def turning(geometry: Geometry) -> NDArray:
     """Heading change (rad, + left) after SWIM_STROKES for each of TURNS_DEG."""
-    angles = []
-    for left, right in TURNS_DEG:
-        params = stroke(left, right, TURN_RATE)
-        yaw_rate = predict_swim(geometry, params, SWIM_STROKES).yaw_rate
-        angles.append(yaw_rate * SWIM_STROKES * sum(params.durations))
-    return np.array(angles)
+    return np.array([predict_swim(geometry, stroke(left, right, TURN_RATE), SWIM_STROKES).heading
+                     for left, right in TURNS_DEG])
 
 
 def flipper_types(geometry: Geometry) -> dict[str, NDArray]:
@@ -100,9 +103,7 @@ def swim_track(geometry: Geometry, params: StrokeParams, flipper_type: str = 'ac
     """One stroke from rest, sample by sample; only the given phases' forces if phases."""
     series = stroke_series(geometry, params, flipper_type, water_speed)
     keep = np.ones(series.phase.shape, bool) if phases is None else np.isin(series.phase, phases)
-    step = np.diff(series.time, append=float(sum(params.durations)))[keep]
-    position = body_track(series.net_force.sum(axis=0)[keep], step, 1, moving_mass(geometry),
-                          body_drag_coefficient(geometry), water_speed)
+    position = coupled_track(geometry, series, 1, water_speed, keep).position
     return Track(series.time[keep], series.phase[keep], position)
 
 

@@ -30,6 +30,7 @@ class Water:
     force_form: str
     incidence_angle_rad: float
     flow_form: str
+    current_acts_on: str    # body_and_flippers, or flippers (the body feels no current)
 
     @property
     def force_factor(self) -> float:
@@ -44,7 +45,9 @@ class Body:
     drag_coefficient: float
     frontal_area_m2: float
     flipper_lateral_offset_m: float
-    yaw_damping_nms_per_rad: float
+    hull_length_m: float
+    hull_beam_m: float
+    cross_flow_drag_coefficient: float
 
 
 @dataclass(frozen=True)

@@ -79,6 +79,39 @@ def drag_coefficient(geometry: Geometry, re: NDArray) -> NDArray:
                     water.drag_coefficient_above_limit)
 
 
+class PointHydro:
+    """hydrodynamics for one point in plain floats: the control path and the body's loops.
+
+    The flipper's speed through the water is its swing against the flow it meets: the
+    current plus the body's own speed (model/body.SwimmingBody.flows), not the current alone.
+    """
+
+    def __init__(self, geometry: Geometry) -> None:
+        water = geometry.water
+        self.flow_form = water.flow_form
+        self.swing_radius = geometry.swing_radius
+        self.reynolds_limit = water.reynolds_limit
+        force_scale = water.force_factor * water.density_kg_m3 * math.sin(
+            water.incidence_angle_rad)
+        self.scale_below = force_scale * water.drag_coefficient
+        self.scale_above = force_scale * water.drag_coefficient_above_limit
+        self.re_scale = water.density_kg_m3 * geometry.flipper_width / water.viscosity_pa_s
+
+    def forces(self, area: float, omega: float,
+               flow: float) -> tuple[float, float, float, float]:
+        """(UM, thrust, drag, Re) of a flipper of area (m^2) at omega (rad/s) in flow (m/s)."""
+        um = omega * self.swing_radius
+        thrust_speed, drag_speed = point_flow_speeds(self.flow_form, um, flow)
+        re = self.re_scale * max(abs(um), abs(flow))
+        scale = (self.scale_below if re < self.reynolds_limit else self.scale_above) * area
+        return um, scale * thrust_speed**2, scale * drag_speed**2, re
+
+    def net_force(self, area: float, omega: float, flow: float) -> float:
+        """Thrust - drag (N) of forces()."""
+        _, thrust, drag, _ = self.forces(area, omega, flow)
+        return thrust - drag
+
+
 def hydrodynamics(geometry: Geometry, area: ArrayLike, omega: ArrayLike,
                   water_speed: ArrayLike = 0.0) -> Hydro:
     """Thrust and drag (N, both >= 0) of one flipper of area (m^2) at omega in water at Va (m/s).

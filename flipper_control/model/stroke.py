@@ -11,21 +11,24 @@ drag term. How the spread moves depends on the flipper type:
                    (closing_spread); GLIDE holds it
   passive_spring   as passive_folding, the spring's force holding it open; in GLIDE the
                    spring reopens it
-The body (mass + added mass, quadratic body drag) integrates the summed force;
-the yaw rate is the mean yaw moment over the yaw damping (docs/model.md, "stroke model").
+The body (mass + added mass, quadratic body drag, model/body.SwimmingBody) moves under
+the flippers' forces, and each flipper's force is computed at every step from its speed
+through the water the body moves through: u = UM - (Va + v -+ r * arm) (coupled_track;
+docs/model.md, "stroke model"). stroke_series alone is the flipper in the given water.
 """
 
 from dataclasses import dataclass
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from flipper_control.model.area import total_area
-from flipper_control.model.body import body_drag_coefficient, moving_mass, velocity_step
+from flipper_control.model.body import SwimmingBody
 from flipper_control.model.errors import ModelError
 from flipper_control.model.geometry import Geometry
-from flipper_control.model.hydro import hydrodynamics
+from flipper_control.model.hydro import hydrodynamics, PointHydro
 from flipper_control.model.kinematics import servo_from_spread
 from flipper_control.phases import Phase, SWIMMING
 
@@ -110,6 +113,8 @@ class StrokeSeries:
     drag: NDArray
     net_force: NDArray
     yaw_moment: NDArray
+    omega: NDArray    # swing rate (rad/s), shape (n,)
+    step: NDArray     # how long each sample lasts (s), shape (n,)
 
     @property
     def impulse(self) -> float:
@@ -212,7 +217,8 @@ def stroke_series(geometry: Geometry, params: StrokeParams, flipper_type: str = 
     spread, area, thrust, drag = (np.stack(values) for values in zip(*rows))
     net = thrust - drag
     yaw = (net[1] - net[0]) * geometry.body.flipper_lateral_offset_m
-    return StrokeSeries(time, phase, spread, area, thrust, drag, net, yaw)
+    step = np.diff(time, append=float(sum(params.durations)))
+    return StrokeSeries(time, phase, spread, area, thrust, drag, net, yaw, omega, step)
 
 
 @dataclass(frozen=True)
@@ -221,8 +227,9 @@ class SwimPrediction:
     distance: float               # m over all strokes, from rest
     distance_last_stroke: float   # m in the last stroke
     mean_velocity_last_stroke: float   # m/s
-    yaw_rate: float               # rad/s, + turns left
+    yaw_rate: float               # rad/s, + turns left: the mean over the last stroke
     stroke_positions: tuple[float, ...] = (0.0,)   # m at each stroke boundary, from rest
+    heading: float = 0.0          # rad turned over all strokes, + left
 
     def distance_after(self, strokes: int) -> float:
         """Distance (m) after a number of strokes; past the predicted ones, at the last pace."""
@@ -232,29 +239,37 @@ class SwimPrediction:
         return self.stroke_positions[-1] + (strokes - predicted) * self.distance_last_stroke
 
 
-def body_track(force: NDArray, step: NDArray, strokes: int, mass: float, body_drag: float,
-               water_speed: float = 0.0) -> NDArray:
-    """Body position (m) at every sample of repeated strokes, from rest; one more at the end.
+class CoupledTrack(NamedTuple):
+    position: NDArray    # m along the path at every sample, one more at the start
+    yaw_rate: NDArray    # rad/s at every sample
+    heading: float       # rad at the end, + left
 
-    model/body.velocity_step over the stroke's own time grid (1 ms). Plain floats: about
-    1 ms for three strokes, where scipy's solve_ivp took 47 ms and, in a node, starved the
-    control timer of the GIL. test_model checks it against solve_ivp.
+
+def coupled_track(geometry: Geometry, series: StrokeSeries, strokes: int,
+                  water_speed: float = 0.0, keep: NDArray | None = None) -> CoupledTrack:
+    """Body position (m, along its path) and yaw rate (rad/s) at every sample, from rest.
+
+    Repeated strokes of series (only the samples where keep, if given), one more position
+    at the start. Each step computes both flippers' forces from the flow they meet
+    (SwimmingBody.flows: current + body speed -+ yaw rate x arm), then moves the body:
+    the same body and forces as the mock's (nodes/mock_hardware). Plain floats: a node
+    calls it (gait_phase's prediction); test_model checks it against solve_ivp.
     """
-    velocity = position = 0.0
-    track = [0.0]
-    pairs = list(zip(force.tolist(), step.tolist()))
+    body, point = SwimmingBody(geometry), PointHydro(geometry)
+    columns = (series.area[0], series.area[1], series.omega, series.step)
+    if keep is not None:
+        columns = tuple(column[keep] for column in columns)
+    samples = list(zip(*(column.tolist() for column in columns)))
+    position, track, yaw_rates = 0.0, [0.0], []
     for _ in range(strokes):
-        for push, dt in pairs:
-            velocity = velocity_step(velocity, push, dt, mass, body_drag, water_speed)
-            position += velocity * dt
+        for left_area, right_area, omega, dt in samples:
+            left_flow, right_flow = body.flows(water_speed)
+            pose = body.step(dt, point.net_force(left_area, omega, left_flow),
+                             point.net_force(right_area, omega, right_flow), water_speed)
+            position += pose.speed * dt
             track.append(position)
-    return np.array(track)
-
-
-def body_positions(force: NDArray, step: NDArray, strokes: int, mass: float,
-                   body_drag: float, water_speed: float = 0.0) -> NDArray:
-    """Body position (m) at each stroke boundary, from rest (body_track's stroke edges)."""
-    return body_track(force, step, strokes, mass, body_drag, water_speed)[::len(force)]
+            yaw_rates.append(pose.yaw_rate)
+    return CoupledTrack(np.array(track), np.array(yaw_rates), body.pose.yaw)
 
 
 def predict_swim(geometry: Geometry, params: StrokeParams, strokes: int = 5,
@@ -264,11 +279,10 @@ def predict_swim(geometry: Geometry, params: StrokeParams, strokes: int = 5,
         raise ModelError(f'strokes must be >= 1, got {strokes}')
     series = stroke_series(geometry, params, flipper_type, water_speed)
     period = float(sum(params.durations))
-    body = geometry.body
-    step = np.diff(series.time, append=period)
-    position = body_positions(series.net_force.sum(axis=0), step, strokes,
-                              moving_mass(geometry), body_drag_coefficient(geometry), water_speed)
+    track = coupled_track(geometry, series, strokes, water_speed)
+    samples = len(series.time)
+    position = track.position[::samples]
     last = float(position[-1] - position[-2])
-    yaw_rate = float(np.mean(series.yaw_moment)) / body.yaw_damping_nms_per_rad
+    yaw_rate = float(np.mean(track.yaw_rate[-samples:]))
     return SwimPrediction(series.impulse, float(position[-1]), last, last / period, yaw_rate,
-                          tuple(position.tolist()))
+                          tuple(position.tolist()), track.heading)

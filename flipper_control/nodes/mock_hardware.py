@@ -183,9 +183,9 @@ class MockHardware(Node):
     def _move_body(self, dt: float, before: np.ndarray, after: np.ndarray) -> BodyPose:
         """Step the body under the model's net force of each flipper, from the true shafts."""
         rates = (after - before) / dt
-        forces = [self._table.clipped_net_force(float(after[spread]), float(rates[swing]),
-                                                self.water_speed)
-                  for spread, swing in SIDE_CHANNELS]
+        forces = [self._table.clipped_net_force(float(after[spread]), float(rates[swing]), flow)
+                  for (spread, swing), flow in zip(SIDE_CHANNELS,
+                                                   self.body.flows(self.water_speed))]
         return self.body.step(dt, *forces, self.water_speed)
 
     def _reset_pose(self, request, response: Trigger.Response) -> Trigger.Response:

@@ -14,6 +14,7 @@ from flipper_control.model import experiments as ex
 from flipper_control.model.area import sub_areas, tip_gaps
 from flipper_control.model.claims import (
     claims_markdown,
+    claims_summary,
     experiment_claims,
     PAPER_CFD_CURRENT_PA,
     PAPER_CFD_SPREAD_PA,
@@ -198,7 +199,9 @@ def _membrane(geometry: Geometry, args: argparse.Namespace) -> None:
 
 
 def _claims(geometry: Geometry, args: argparse.Namespace) -> None:
-    print(claims_markdown(paper_claims(geometry)))
+    claims = paper_claims(geometry)
+    print(claims_markdown(claims))
+    print(f'\n{claims_summary(claims)}')
 
 
 def _experiment_plots(geometry: Geometry, out: Path) -> list[str]:
