@@ -192,7 +192,7 @@ def _calibration_in_range(calibration, outcome: Outcome) -> None:
 
 def _geometry_runs(geometry, outcome: Outcome) -> None:
     for servo in np.linspace(geometry.servo_min, geometry.servo_max, 4):
-        pair = estimate_pair(geometry, (servo, servo), (3.0, -3.0), 0.1)
+        pair = estimate_pair(geometry, (servo, servo), (3.0, -3.0), (0.1, 0.1))
         if not math.isfinite(pair.net_force):
             outcome.fail(f'loaded geometry gives net force {pair.net_force} at servo {servo}')
 

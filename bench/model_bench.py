@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 
+from flipper_control.model.body import SwimmingBody
 from flipper_control.model.estimate import estimate_pair, table_estimate_pair
 from flipper_control.model.evaluate import evaluate, ModelTable
 from flipper_control.model.geometry import load_geometry
@@ -85,20 +86,23 @@ def main() -> None:
     pair = []
     for theta in points[:2000]:
         start = time.perf_counter()
-        estimate_pair(geometry, (theta, theta / 2), (5.0, -2.0), 0.1)
+        estimate_pair(geometry, (theta, theta / 2), (5.0, -2.0), (0.1, 0.1))
         pair.append(time.perf_counter() - start)
     pair = np.array(pair) * 1e3
     print('estimator model cost per message (both sides, estimate_pair), against the 20 ms '
           'command period')
     print(f'  p50 {np.median(pair):.3f} ms  p99 {np.percentile(pair, 99):.3f} ms  '
           f'({20 / np.median(pair):.0f}x under the period)')
-    tabled = []
+    tabled, body = [], SwimmingBody(geometry)
     for theta in points[:2000]:
         start = time.perf_counter()
-        table_estimate_pair(table, (theta, theta / 2), (5.0, -2.0), 0.1)
+        estimate = table_estimate_pair(table, (theta, theta / 2), (5.0, -2.0), body.flows(0.1))
+        body.step(0.02, estimate.left['thrust'] - estimate.left['drag'],
+                  estimate.right['thrust'] - estimate.right['drag'], 0.1)
         tabled.append(time.perf_counter() - start)
     tabled = np.array(tabled) * 1e3
-    print("the same on the table (table_estimate_pair, the estimator's default)")
+    print('the same on the table, as the estimator does it per message (the flows from its '
+          'dead-reckoned body, table_estimate_pair, the body step)')
     print(f'  p50 {np.median(tabled) * 1e3:.1f} us  p99 {np.percentile(tabled, 99) * 1e3:.1f} us'
           f'  ({np.median(pair) / np.median(tabled):.0f}x faster than estimate_pair)')
 

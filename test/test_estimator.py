@@ -52,7 +52,7 @@ def test_commanded_spreads_and_swing_rates_give_the_models_estimate(estimator):
     spin_until(node, commanded, 30.0, 'a commanded estimate')
     estimate = commanded()[-1]
     expected = table_estimate_pair(TABLE, tuple(servo_of_spread(
-        [command.left.spread_angle, command.right.spread_angle])), (5.0, 5.0), 0.0)
+        [command.left.spread_angle, command.right.spread_angle])), (5.0, 5.0), (0.0, 0.0))
     _assert_side_matches(estimate.left, expected.left)
     _assert_side_matches(estimate.right, expected.right)
     assert estimate.total_thrust == pytest.approx(expected.total_thrust, rel=1e-9)
@@ -78,11 +78,34 @@ def test_measured_servo_angles_and_swing_rate_from_two_readings(estimator):
         return [e for e in received if e.source == FlipperEstimate.SOURCE_MEASURED
                 and abs(e.left.swing_speed) > 0]
     spin_until(node, measured, 30.0, 'a measured estimate with a swing rate')
-    estimate = measured()[-1]
+    estimate = measured()[0]   # the body still at rest (later ones meet its flow)
     # rates: (0.4 - 0.1) / 0.1 = 3 rad/s left, (-0.2 + 0.1) / 0.1 = -1 rad/s right
-    expected = table_estimate_pair(TABLE, (0.5, 1.0), (3.0, -1.0), 0.0)
+    expected = table_estimate_pair(TABLE, (0.5, 1.0), (3.0, -1.0), (0.0, 0.0))
     _assert_side_matches(estimate.left, expected.left)
     _assert_side_matches(estimate.right, expected.right)
+
+
+def test_after_a_push_an_open_flipper_held_still_drags_in_the_moving_bodys_flow(estimator):
+    # The estimator dead-reckons the body from its measured estimates (model/body.py), so
+    # in the glide after a push the open flippers meet the water the body moves through.
+    node, received, _ = estimator
+    publisher = node.create_publisher(JointState, 'joint_states', 10)
+    swings = [0.1 * i for i in range(15)] + [1.4] * 5   # 5 rad/s for 0.3 s, then held
+    stamps = [int(i * 0.02e9) for i in range(len(swings))]
+
+    def glide() -> list[FlipperEstimate]:
+        for nanosec, swing in zip(stamps, swings):
+            message = JointState(name=list(JOINTS), position=[
+                {'left_spread_servo': 1.0, 'right_spread_servo': 1.0}.get(name, swing)
+                for name in JOINTS])
+            message.header.stamp.sec, message.header.stamp.nanosec = 200, nanosec
+            publisher.publish(message)
+        return [e for e in received if e.source == FlipperEstimate.SOURCE_MEASURED
+                and e.header.stamp.sec == 200 and e.header.stamp.nanosec == stamps[-1]]
+    spin_until(node, glide, 30.0, 'the estimate of the last glide reading')
+    last = glide()[-1]
+    assert last.left.swing_speed == 0.0 and last.left.thrust == 0.0
+    assert last.left.drag > 0.0 and last.net_force < 0.0   # still water: the body's own flow
 
 
 def test_a_command_outside_the_spread_range_is_rejected_and_counted(estimator):

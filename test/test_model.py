@@ -254,8 +254,8 @@ TABLE_RELATIVE_BOUNDS = {'thrust': 1e-6, 'drag': 1e-6}
 def test_the_table_estimate_is_the_exact_estimate_within_its_stated_error(servo, rates, va):
     from flipper_control.model.estimate import estimate_pair, table_estimate_pair
 
-    exact = estimate_pair(GEOMETRY, servo, rates, va)
-    fast = table_estimate_pair(_TABLE, servo, rates, va)
+    exact = estimate_pair(GEOMETRY, servo, rates, (va, va))
+    fast = table_estimate_pair(_TABLE, servo, rates, (va, va))
     for side in ('left', 'right'):
         for name, bound in TABLE_BOUNDS.items():
             error = np.max(np.abs(np.subtract(getattr(exact, side)[name],

@@ -36,28 +36,30 @@ def _pair(left: dict, right: dict, arm: float) -> FlipperPairEstimate:
 
 def table_estimate_pair(table: ModelTable, servo_angles: tuple[float, float],
                         swing_rates: tuple[float, float],
-                        water_speed: float) -> FlipperPairEstimate:
+                        flows: tuple[float, float]) -> FlipperPairEstimate:
     """estimate_pair on the table: the same fields, interpolated (about 30x faster).
 
     The estimator's default: its interpolation error (docs/model.md) is far below what the
     servo feedback resolves.
     """
     sides = [table.side_estimate(float(servo), min(max(float(rate), -MAX_SWING_RATE_RAD_S),
-                                                   MAX_SWING_RATE_RAD_S), water_speed, side)
-             for servo, rate, side in zip(servo_angles, swing_rates, SIDES)]
+                                                   MAX_SWING_RATE_RAD_S), flow, side)
+             for servo, rate, flow, side in zip(servo_angles, swing_rates, flows, SIDES)]
     return _pair(*sides, table.geometry.body.flipper_lateral_offset_m)
 
 
 def estimate_pair(geometry: Geometry, servo_angles: tuple[float, float],
-                  swing_rates: tuple[float, float], water_speed: float) -> FlipperPairEstimate:
-    """Model both sides (servo angles rad, swing rates rad/s, water Va m/s) in one call.
+                  swing_rates: tuple[float, float],
+                  flows: tuple[float, float]) -> FlipperPairEstimate:
+    """Model both sides (servo angles rad, swing rates rad/s, flows m/s) in one call.
 
-    Thrust is counted forward while the swing pushes (positive rate) and backward while it
-    recovers.
+    flows: the water each flipper meets (model/body.SwimmingBody.flows; the current alone
+    for a body at rest). Thrust is counted forward while the swing pushes (positive rate)
+    and backward while it recovers.
     """
     servo = checked_servo(geometry, servo_angles)
     rates = np.clip(np.asarray(swing_rates, dtype=float), -MAX_SWING_RATE_RAD_S,
                     MAX_SWING_RATE_RAD_S)
-    point = evaluate(geometry, servo, rates, water_speed)
+    point = evaluate(geometry, servo, rates, np.asarray(flows, dtype=float))
     return _pair(_side(point, 0, 1.0), _side(point, 1, -1.0),
                  geometry.body.flipper_lateral_offset_m)

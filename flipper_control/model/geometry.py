@@ -115,7 +115,7 @@ def _check_model_runs(path: Path, geometry: Geometry) -> None:
         with np.errstate(all='raise'):   # an inf or NaN on the way is a FloatingPointError
             for servo in (geometry.servo_min, (geometry.servo_min + geometry.servo_max) / 2,
                           geometry.servo_max):
-                pair = estimate_pair(geometry, (servo, servo), (5.0, -5.0), 0.0)
+                pair = estimate_pair(geometry, (servo, servo), (5.0, -5.0), (0.0, 0.0))
                 if not np.isfinite(pair.net_force):
                     raise ModelError(f'net force {pair.net_force} at servo {servo:.3f} rad')
     except (ModelError, ValueError, ArithmeticError) as error:

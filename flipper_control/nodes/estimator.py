@@ -11,8 +11,13 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from flipper_control.hardware.calibration import JOINTS
+from flipper_control.model.body import SwimmingBody
 from flipper_control.model.errors import ModelError
-from flipper_control.model.estimate import estimate_pair, table_estimate_pair
+from flipper_control.model.estimate import (
+    estimate_pair,
+    FlipperPairEstimate,
+    table_estimate_pair,
+)
 from flipper_control.model.evaluate import ModelTable
 from flipper_control.model.geometry import load_geometry
 from flipper_control.model.kinematics import servo_from_spread, SIDES
@@ -32,6 +37,7 @@ from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate, Flipper
 
 # Inputs queued between two takes (50 Hz streams, 20 ms apart: a few; more for slow takes).
 QUEUE_DEPTH = 50
+MAX_BODY_STEP_S = 0.1   # the dead-reckoned body's longest step: a gap is not a glide
 
 
 @dataclass(frozen=True)
@@ -66,6 +72,9 @@ class Estimator(Node):
             raise ConfigurationError(str(error)) from error
         self.table = None if self.params.exact_model else ModelTable(self.geometry)
         self.water_speed = 0.0
+        # The body's speed, dead-reckoned from the measured estimates: each flipper's force
+        # is the flow it meets (current + body speed -+ yaw rate x arm), as in the model.
+        self.body = SwimmingBody(self.geometry)
         self.rejected = 0
         self._last_swing: tuple[float, float, float] | None = None   # t, left, right
         self.publisher = self.create_publisher(FlipperEstimate, 'flipper/estimate', 10)
@@ -105,7 +114,7 @@ class Estimator(Node):
         if not all(name in positions and math.isfinite(positions[name]) for name in JOINTS):
             return self._reject('joint_states')
         now = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
-        rates = (0.0, 0.0)
+        rates, dt = (0.0, 0.0), 0.0
         if self._last_swing is not None and now > self._last_swing[0]:
             dt = now - self._last_swing[0]
             rates = ((positions['left_swing'] - self._last_swing[1]) / dt,
@@ -115,7 +124,12 @@ class Estimator(Node):
         # (REPLY_MARGIN_QUS): a reading at a stop is the stop, not an invalid angle.
         servo = np.clip([positions['left_spread_servo'], positions['right_spread_servo']],
                         self.geometry.servo_min, self.geometry.servo_max)
-        self._publish(FlipperEstimate.SOURCE_MEASURED, message.header.stamp, servo, rates)
+        pair = self._publish(FlipperEstimate.SOURCE_MEASURED, message.header.stamp, servo,
+                             rates)
+        if dt > 0.0:   # a gap in the readings is not integrated as one long step
+            left, right = pair.left, pair.right
+            self.body.step(min(dt, MAX_BODY_STEP_S), left['thrust'] - left['drag'],
+                           right['thrust'] - right['drag'], self.water_speed)
 
     def _reject(self, topic: str,
                 problem: str = 'missing, NaN, inf or out-of-range values') -> None:
@@ -123,10 +137,10 @@ class Estimator(Node):
         self.get_logger().warn(f'{topic} ignored: {problem} ({self.rejected} so far)',
                                throttle_duration_sec=2.0)
 
-    def _publish(self, source: int, stamp, servo: tuple, rates: tuple) -> None:
-        pair = (estimate_pair(self.geometry, servo, rates, self.water_speed)
-                if self.table is None else
-                table_estimate_pair(self.table, servo, rates, self.water_speed))
+    def _publish(self, source: int, stamp, servo: tuple, rates: tuple) -> FlipperPairEstimate:
+        flows = self.body.flows(self.water_speed)
+        pair = (estimate_pair(self.geometry, servo, rates, flows) if self.table is None else
+                table_estimate_pair(self.table, servo, rates, flows))
         left, right = (FlipperSideEstimate(frame_id=frame, **side) for frame, side in
                        zip(self.side_frames, (pair.left, pair.right)))
         message = FlipperEstimate(source=source, left=left, right=right,
@@ -139,6 +153,7 @@ class Estimator(Node):
         if margin < 0:
             self.get_logger().warn(f'servo torque margin {margin:.2f} < 0: the spread servo '
                                    'cannot hold this spread', throttle_duration_sec=2.0)
+        return pair
 
 
     def finish(self) -> None:
