@@ -141,16 +141,20 @@ def _relax(start: float, target: float, elapsed: NDArray, tau: float) -> NDArray
 
 def _passive_spread(flipper: dict, open_spread: float, closed: float, phase: NDArray,
                     elapsed: NDArray, durations: tuple[float, ...], recover_target: float,
-                    glide_reopens: bool) -> NDArray:
+                    glide_target: float | None) -> NDArray:
     """Spread of a passive flipper: first-order moves toward each phase's target.
 
     PUSH: the water opens it (open_time_constant_s). RECOVER: drag closes it to
-    recover_target (close_time_constant_s). GLIDE: a spring reopens it; a folding flipper
-    holds. Two passes over the stroke so that it starts where it ends (repeated strokes).
+    recover_target (close_time_constant_s). GLIDE: to glide_target, where the moving body's
+    flow balances the force holding it: a spring reopens (open_time_constant_s) while that
+    flow is weaker than it, and both fold (close_time_constant_s) where it is stronger; None
+    (a folding flipper in still water): it holds. Two passes over the stroke so that it
+    starts where it ends (repeated strokes).
     """
+    glide_tau = flipper['open_time_constant_s' if glide_target == open_spread
+                        else 'close_time_constant_s']
     moves = {Phase.PUSH: (open_spread, flipper['open_time_constant_s']),
-             Phase.GLIDE: (open_spread, flipper['open_time_constant_s']) if glide_reopens
-             else None,
+             Phase.GLIDE: None if glide_target is None else (glide_target, glide_tau),
              Phase.RECOVER: (recover_target, flipper['close_time_constant_s'])}
     spread, start = np.empty(phase.shape), closed
     for _ in range(2):
@@ -182,22 +186,31 @@ def closing_spread(geometry: Geometry, open_spread: float, closed: float, drag_o
 
 def _spread_series(geometry: Geometry, flipper_type: str, params: StrokeParams,
                    open_spread: float, phase: NDArray, elapsed: NDArray,
-                   recover_drag_open: float) -> NDArray:
+                   drags_open: tuple[float, float]) -> NDArray:
+    """drags_open: (recovery, glide) drag (N) on the open flipper in the flow it meets."""
     closed = params.closed_spread
     if flipper_type == 'active':
         return np.where(phase == Phase.PUSH, open_spread, closed)
     if flipper_type == 'fixed':
         return np.full(phase.shape, open_spread)
     flipper = geometry.flipper_types[flipper_type]
-    target = closing_spread(geometry, open_spread, closed, recover_drag_open,
-                            flipper['holding_force_n'])
+    holding = flipper['holding_force_n']
+    recover_target, glide_target = (closing_spread(geometry, open_spread, closed, drag, holding)
+                                    for drag in drags_open)
+    if flipper_type == 'passive_folding' and drags_open[1] <= holding:
+        glide_target = None   # no flow to fold it, no spring to open it: it holds
     return _passive_spread(flipper, open_spread, closed, phase, elapsed, params.durations,
-                           target, glide_reopens=flipper_type == 'passive_spring')
+                           recover_target, glide_target)
 
 
 def stroke_series(geometry: Geometry, params: StrokeParams, flipper_type: str = 'active',
-                  water_speed: float = 0.0, dt: float = 0.001) -> StrokeSeries:
-    """Spread, area and forces over one stroke for both sides."""
+                  water_speed: float = 0.0, dt: float = 0.001,
+                  body_speed: float = 0.0) -> StrokeSeries:
+    """Spread, area and forces over one stroke for both sides.
+
+    body_speed (m/s): the body's mean speed, for the flow that folds a passive flipper in
+    the recovery and the glide (predict_swim's second pass); the forces here are at rest.
+    """
     if flipper_type not in FLIPPER_TYPES:
         raise ModelError(f'flipper_type must be one of {FLIPPER_TYPES}, got {flipper_type!r}')
     params.validated()
@@ -207,10 +220,11 @@ def stroke_series(geometry: Geometry, params: StrokeParams, flipper_type: str = 
     rows = []
     for open_spread in (params.left_spread, params.right_spread):
         open_area = total_area(geometry, servo_from_spread(geometry, open_spread))
-        recover_drag = float(hydrodynamics(geometry, open_area, -params.recover_velocity,
-                                           water_speed).drag)
+        flow = water_speed + body_speed
+        drags = tuple(float(hydrodynamics(geometry, open_area, swing, flow).drag)
+                      for swing in (-params.recover_velocity, 0.0))
         spread = _spread_series(geometry, flipper_type, params, open_spread, phase, elapsed,
-                                recover_drag)
+                                drags)
         area = total_area(geometry, servo_from_spread(geometry, spread))
         hydro = hydrodynamics(geometry, area, omega, water_speed)
         rows.append((spread, area, hydro.thrust, hydro.drag))
@@ -281,6 +295,10 @@ def predict_swim(geometry: Geometry, params: StrokeParams, strokes: int = 5,
     period = float(sum(params.durations))
     track = coupled_track(geometry, series, strokes, water_speed)
     samples = len(series.time)
+    if flipper_type.startswith('passive'):   # fold in the flow of the body it swam at
+        speed = float(track.position[-1] - track.position[-1 - samples]) / period
+        series = stroke_series(geometry, params, flipper_type, water_speed, body_speed=speed)
+        track = coupled_track(geometry, series, strokes, water_speed)
     position = track.position[::samples]
     last = float(position[-1] - position[-2])
     yaw_rate = float(np.mean(track.yaw_rate[-samples:]))
