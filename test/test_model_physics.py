@@ -29,6 +29,7 @@ from flipper_control.model.claims import (
     claims_summary,
     flow_form_claims,
     flowing_water_claims,
+    hull_sensitivity_markdown,
     MAGNITUDE_TOLERANCE,
     paper_claims,
     ranked,
@@ -232,6 +233,7 @@ def test_docs_model_tables_match_the_code():
     assert claims_markdown(flowing_water_claims(FLIPPERS_ONLY)) in doc
     assert claims_summary(list(_paper_claims())) in doc
     assert sensitivity_markdown(RELATIVE) in doc
+    assert hull_sensitivity_markdown(RELATIVE) in doc
 
 
 def test_every_verdict_agrees_with_its_numbers_and_the_tolerance():

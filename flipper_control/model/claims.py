@@ -45,6 +45,7 @@ PAPER_STROKES_TO_STATIC = 3                      # what 140 cm and 6.3's 17 cm s
 PAPER_TYPE_RATIOS = (1.0, 1.6, 1.9)              # active / fixed, folding, spring at 20 rad/s
 PAPER_TYPE_ORDER = ('active', 'fixed', 'passive_folding', 'passive_spring')
 RADII_M = (0.02, 0.07, 0.09, 0.12)               # the swing-radius sensitivity columns
+HULL_LENGTHS_M = (0.2, 0.3, 0.4)                 # the hull-length sensitivity columns
 # The round-2 table (docs/model.md at 373903f, 64 rows): its verdicts' first words.
 ROUND_2_COUNTS = {'yes': 38, 'partly': 4, 'no': 21, 'used': 1}
 
@@ -540,12 +541,25 @@ def claims_summary(claims: list[Claim]) -> str:
             + ', '.join(f'{n} {w}' for w, n in ROUND_2_COUNTS.items()) + ')')
 
 
-def sensitivity_markdown(geometry: Geometry, radii: tuple[float, ...] = RADII_M) -> str:
-    """Each experiment row's model value (and verdict) for each swing radius r_omega."""
-    columns = [experiment_claims(replace(geometry, swing_radius=r)) for r in radii]
-    lines = ['| claim | ' + ' | '.join(f'r_omega {r * 1e3:g} mm' for r in radii) + ' |',
-             '| --- |' + ' --- |' * len(radii)]
+def _columns_markdown(headers: list[str], columns: list[list[Claim]]) -> str:
+    lines = ['| claim | ' + ' | '.join(headers) + ' |', '| --- |' + ' --- |' * len(headers)]
     for cells in zip(*columns):
         lines.append(f'| {cells[0].claim} | ' + ' | '.join(
             f'{c.model} ({c.verdict.split(":")[0]})' for c in cells) + ' |')
     return '\n'.join(lines)
+
+
+def sensitivity_markdown(geometry: Geometry, radii: tuple[float, ...] = RADII_M) -> str:
+    """Each experiment row's model value (and verdict) for each swing radius r_omega."""
+    return _columns_markdown([f'r_omega {r * 1e3:g} mm' for r in radii],
+                             [experiment_claims(replace(geometry, swing_radius=r))
+                              for r in radii])
+
+
+def hull_sensitivity_markdown(geometry: Geometry,
+                              lengths: tuple[float, ...] = HULL_LENGTHS_M) -> str:
+    """Return the turn rows for each hull length: the assumed hull sets the yaw (body.py)."""
+    return _columns_markdown(
+        [f'hull {length * 1e3:g} mm' for length in lengths],
+        [_turning_claims(replace(geometry, body=replace(geometry.body, hull_length_m=length)))
+         for length in lengths])

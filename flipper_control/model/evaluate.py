@@ -87,8 +87,10 @@ class ModelTable:
         self.tension = membrane.tension
         self._grid_list = self.grid.tolist()
         self._area_list = self.area.tolist()
-        self._rows = {name: getattr(self, name).tolist()
-                      for name in ('sub_areas', 'tip_gaps', 'tension', 'torque')}
+        # One flat row per sample: 4 sub-areas, 4 tip gaps, 4 tensions, the torque, so that
+        # side_estimate interpolates them all in one pass (the estimator's per-message cost).
+        self._rows = np.column_stack([self.sub_areas, self.tip_gaps, self.tension,
+                                      self.torque]).tolist()
         self._toe_rates = {side: toe_angles(geometry, 1.0, side).tolist() for side in SIDES}
         self._step = (geometry.servo_max - geometry.servo_min) / (samples - 1)
         self._hydro = PointHydro(geometry).forces
@@ -142,19 +144,13 @@ class ModelTable:
                       side: str) -> dict:
         """Every FlipperSideEstimate field for one side, interpolated (plain Python)."""
         index, fraction = self._locate(servo_angle, omega, water_speed)
-
-        def lerp(rows: list) -> list[float]:
-            return [a + (b - a) * fraction for a, b in zip(rows[index], rows[index + 1])]
-
-        rows = self._rows
-        areas = lerp(rows['sub_areas'])
-        area = sum(areas)
-        torque = rows['torque'][index] + (rows['torque'][index + 1] - rows['torque'][index]) \
-            * fraction
+        row = [a + (b - a) * fraction for a, b in zip(self._rows[index], self._rows[index + 1])]
+        areas, torque = row[0:4], row[12]
+        area = areas[0] + areas[1] + areas[2] + areas[3]
         um, thrust, drag, re = self._hydro(area, omega, water_speed)
         return {'servo_angle': servo_angle, 'spread_angle': SPREAD_PER_SERVO * servo_angle,
                 'toe_angles': [rate * servo_angle for rate in self._toe_rates[side]],
-                'sub_areas': areas, 'area': area, 'tip_gaps': lerp(rows['tip_gaps']),
-                'membrane_tension': lerp(rows['tension']), 'servo_torque_required': torque,
+                'sub_areas': areas, 'area': area, 'tip_gaps': row[4:8],
+                'membrane_tension': row[8:12], 'servo_torque_required': torque,
                 'servo_torque_margin': 1.0 - torque / self.geometry.rated_torque_nm,
                 'swing_speed': um, 'thrust': thrust, 'drag': drag, 'reynolds': re}

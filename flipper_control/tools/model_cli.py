@@ -16,6 +16,7 @@ from flipper_control.model.claims import (
     claims_markdown,
     claims_summary,
     experiment_claims,
+    hull_sensitivity_markdown,
     PAPER_CFD_CURRENT_PA,
     PAPER_CFD_SPREAD_PA,
     paper_claims,
@@ -242,6 +243,8 @@ def _experiments(geometry: Geometry, args: argparse.Namespace) -> None:
     if args.sensitivity:
         print()
         print(sensitivity_markdown(geometry))
+        print()
+        print(hull_sensitivity_markdown(geometry))
     if args.out:
         out = Path(args.out)
         try:
