@@ -8,9 +8,10 @@ drag term. How the spread moves depends on the flipper type:
   fixed            the open spread always (it cannot close)
   passive_folding  the water opens it in PUSH; in RECOVER drag folds it against
                    holding_force_n (the folding force) down to where they balance
-                   (closing_spread); GLIDE holds it
+                   (closing_spread); in GLIDE the moving body's flow folds it the same way
+                   (with no flow it holds)
   passive_spring   as passive_folding, the spring's force holding it open; in GLIDE the
-                   spring reopens it
+                   spring reopens it as far as the body's flow lets it
 The body (mass + added mass, quadratic body drag, model/body.SwimmingBody) moves under
 the flippers' forces, and each flipper's force is computed at every step from its speed
 through the water the body moves through: u = UM - (Va + v -+ r * arm) (coupled_track;
