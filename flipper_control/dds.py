@@ -54,7 +54,11 @@ def configure_dds(environ: dict = os.environ) -> None:
         # rmw_fastrtps's LOCALHOST adds shared memory whatever FASTDDS_BUILTIN_TRANSPORTS
         # says, and a port a killed process left cut new participants off (docs/deployment.md).
         # The same discovery on UDPv4 alone, in our profile; rmw must not see LOCALHOST then.
-        profile = write_localhost_profile(profile, peers)
+        try:
+            profile = write_localhost_profile(profile, peers)
+        except OSError:   # no writable temporary folder: rmw's own LOCALHOST, as before
+            environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = environ[CHOSEN_PROFILE] = str(profile)
+            return
         environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SYSTEM_DEFAULT'
     environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = environ[CHOSEN_PROFILE] = str(profile)
 

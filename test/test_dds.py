@@ -93,6 +93,19 @@ def test_a_child_that_sets_its_own_discovery_gets_a_profile_to_match():
 
 
 @pytest.mark.unit
+def test_without_a_writable_temporary_folder_rmw_keeps_its_own_localhost(tmp_path, monkeypatch):
+    import tempfile
+
+    not_a_folder = tmp_path / 'file'
+    not_a_folder.write_text('')
+    monkeypatch.setattr(tempfile, 'gettempdir', lambda: str(not_a_folder))
+    environ = dict(LOCALHOST)
+    configure_dds(environ)
+    assert environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    assert environ['FASTRTPS_DEFAULT_PROFILES_FILE'].endswith(f'config/{FASTDDS_PROFILE}')
+
+
+@pytest.mark.unit
 def test_an_unresolvable_static_peer_is_left_for_rmw_to_report():
     environ = {**LOCALHOST, 'ROS_STATIC_PEERS': 'no-such-host.invalid'}
     configure_dds(environ)
