@@ -28,7 +28,9 @@ def play(messages: Iterable, start_ns: int, rate: float, stop: threading.Event,
             if stop.is_set():
                 return False
             if tick is not None and now - last_tick >= CLOCK_PERIOD_S:
-                tick(message.log_time_ns - int((due - now) * rate * 1e9))
+                # Woken late, the clock stops at the message it is about to publish: /clock
+                # never runs ahead of the data it times.
+                tick(message.log_time_ns - max(int((due - now) * rate * 1e9), 0))
                 last_tick = now
             if now >= due:
                 break
