@@ -23,6 +23,10 @@ CHOSEN_PROFILE = 'FLIPPER_CONTROL_DDS_PROFILE'
 PROFILE_VARIABLES = {'FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE'}
 
 
+class DiscoveryError(ValueError):
+    """A discovery setting rmw would refuse with a traceback (a peer that does not resolve)."""
+
+
 def configure_dds(environ: dict = os.environ) -> None:
     """Set Fast DDS up for this process unless the user already did (another RMW: nothing).
 
@@ -33,7 +37,7 @@ def configure_dds(environ: dict = os.environ) -> None:
     Asynchronous publication: Jazzy's default, synchronous, blocked gait_phase's publish up
     to 0.32 s while a participant joined (bench/churn.py: 3 watchdog trips in 2 min of
     operators joining; asynchronous: 1, largest gap 0.11 s, wire latency no worse). Figures:
-    docs/benchmarks.md.
+    docs/benchmarks.md. Raises DiscoveryError for a static peer that does not resolve.
     """
     from flipper_control.yaml_file import package_share
 
@@ -56,27 +60,32 @@ def configure_dds(environ: dict = os.environ) -> None:
         # The same discovery on UDPv4 alone, in our profile; rmw must not see LOCALHOST then.
         try:
             profile = write_localhost_profile(profile, peers)
+            environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SYSTEM_DEFAULT'
         except OSError:   # no writable temporary folder: rmw's own LOCALHOST, as before
-            environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = environ[CHOSEN_PROFILE] = str(profile)
-            return
-        environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SYSTEM_DEFAULT'
+            pass
     environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = environ[CHOSEN_PROFILE] = str(profile)
 
 
 def _localhost_static_peers(environ: dict) -> list[str] | None:
     """Return ROS_STATIC_PEERS as IPv4 addresses under LOCALHOST discovery, else None.
 
-    None also when a peer does not resolve: rmw then reports it as it always does.
+    Raise DiscoveryError naming a peer that does not resolve, where rmw uses the peers
+    (LOCALHOST, SUBNET): rmw's own refusal is a traceback from node creation.
     """
     discovery_range = environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '')
-    if discovery_range != 'LOCALHOST' and not (
-            discovery_range == '' and environ.get('ROS_LOCALHOST_ONLY') == '1'):
+    localhost = discovery_range == 'LOCALHOST' or (
+        discovery_range == '' and environ.get('ROS_LOCALHOST_ONLY') == '1')
+    if not localhost and discovery_range != 'SUBNET':
         return None
     names = [name.strip() for name in environ.get('ROS_STATIC_PEERS', '').split(';')]
-    try:
-        return [socket.gethostbyname(name) for name in names if name]
-    except OSError:
-        return None
+    addresses = []
+    for name in filter(None, names):
+        try:
+            addresses.append(socket.gethostbyname(name))
+        except OSError as error:
+            raise DiscoveryError(f'ROS_STATIC_PEERS: {name!r} does not resolve to an IPv4 '
+                                 f'address ({error.strerror or error})') from None
+    return addresses if localhost else None
 
 
 def localhost_profile_text(profile: Path, peers: list[str]) -> str:

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from flipper_control.dds import configure_dds, FASTDDS_PROFILE
+from flipper_control.dds import configure_dds, DiscoveryError, FASTDDS_PROFILE
 
 LOCALHOST = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
 SHARED_MEMORY_CHECK = (
@@ -106,10 +106,28 @@ def test_without_a_writable_temporary_folder_rmw_keeps_its_own_localhost(tmp_pat
 
 
 @pytest.mark.unit
-def test_an_unresolvable_static_peer_is_left_for_rmw_to_report():
-    environ = {**LOCALHOST, 'ROS_STATIC_PEERS': 'no-such-host.invalid'}
-    configure_dds(environ)
-    assert environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+@pytest.mark.parametrize('discovery', ['LOCALHOST', 'SUBNET'])
+def test_an_unresolvable_static_peer_is_named_before_rmw_meets_it(discovery):
+    environ = {'ROS_AUTOMATIC_DISCOVERY_RANGE': discovery,
+               'ROS_STATIC_PEERS': '10.0.0.2;no-such-host.invalid'}
+    with pytest.raises(DiscoveryError, match="ROS_STATIC_PEERS: 'no-such-host.invalid' does "
+                                             'not resolve to an IPv4 address'):
+        configure_dds(environ)
+
+
+@pytest.mark.system
+@pytest.mark.parametrize('command', [['flipperctl', '--timeout', '1', 'status'],
+                                     ['bringup', '--no-foxglove'], ['mock_hardware']])
+def test_an_unresolvable_static_peer_is_one_line_and_exit_2(command, tmp_path):
+    import shutil
+
+    environ = {**os.environ, **LOCALHOST, 'ROS_STATIC_PEERS': 'no-such-host.invalid'}
+    environ.pop('FASTRTPS_DEFAULT_PROFILES_FILE')   # as a user's shell: no profile of ours
+    result = subprocess.run([shutil.which(command[0]), *command[1:]], env=environ,
+                            capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert result.returncode == 2, result.stderr
+    assert 'Traceback' not in result.stderr
+    assert "'no-such-host.invalid' does not resolve" in result.stderr.strip().splitlines()[-1]
 
 
 @pytest.mark.install
@@ -125,3 +143,48 @@ def test_fast_dds_loads_our_profile_without_a_parse_error_or_shared_memory(disco
     assert result.returncode == 0 and 'participant up 0 shm maps' in result.stdout, \
         (result.stdout, result.stderr)
     assert 'XMLPARSER' not in result.stderr and 'Error' not in result.stderr, result.stderr
+
+
+TALKER = (
+    'import sys, time, rclpy; from std_msgs.msg import String; rclpy.init(); '
+    'node = rclpy.create_node("dds_talker"); pub = node.create_publisher(String, "dds_chat", 10); '
+    'end = time.monotonic() + 20\n'
+    'while time.monotonic() < end:\n'
+    '    pub.publish(String(data="hello")); time.sleep(0.05)')
+LISTENER = (
+    'import time, rclpy; from std_msgs.msg import String; rclpy.init(); '
+    'node = rclpy.create_node("dds_listener"); heard = []; '
+    'node.create_subscription(String, "dds_chat", heard.append, 10); '
+    'end = time.monotonic() + 15\n'
+    'while not heard and time.monotonic() < end:\n'
+    '    rclpy.spin_once(node, timeout_sec=0.1)\n'
+    'print("heard" if heard else "nothing")')
+
+
+def _discovery_environ(ours: bool) -> dict:
+    """Return this session's environment under LOCALHOST: ours (configure_dds) or rmw's own."""
+    environ = {k: v for k, v in os.environ.items()
+               if 'PROFILES_FILE' not in k and k not in ('FLIPPER_CONTROL_DDS_PROFILE',
+                                                          'FASTDDS_BUILTIN_TRANSPORTS')}
+    environ.update(LOCALHOST)
+    if ours:
+        configure_dds(environ)
+    return environ
+
+
+@pytest.mark.install
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize('talker_is_ours', [True, False], ids=['ours_to_rmw', 'rmw_to_ours'])
+def test_our_localhost_participants_talk_with_rmws_own(talker_is_ours):
+    # The independent counterpart: rmw_fastrtps's LOCALHOST (shared memory and UDPv4).
+    talker = subprocess.Popen([sys.executable, '-c', TALKER],
+                              env=_discovery_environ(talker_is_ours),
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        listener = subprocess.run([sys.executable, '-c', LISTENER],
+                                  env=_discovery_environ(not talker_is_ours),
+                                  capture_output=True, text=True, timeout=40)
+    finally:
+        talker.kill()
+        talker.wait()
+    assert listener.stdout.strip() == 'heard', listener.stderr

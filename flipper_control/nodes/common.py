@@ -30,7 +30,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 import yaml
 
-from flipper_control.dds import configure_dds
+from flipper_control.dds import configure_dds, DiscoveryError
 from flipper_control.hardware.pty_port import mock_link_path
 from flipper_control.namespace import frame_id, robot_name
 from flipper_control.nodes import STOP_REQUESTED
@@ -282,10 +282,10 @@ def run_nodes(build: Callable[[list[Node]], None], args: list[str] | None = None
     are still finished; they stop in reverse (the driver, built first, parks last). A bad
     configuration exits 2 with one line.
     """
-    configure_dds()
     try:
+        configure_dds()
         check_params_files(sys.argv if args is None else args)
-    except ConfigurationError as error:
+    except (ConfigurationError, DiscoveryError) as error:
         print(f'error: {error}', file=sys.stderr)
         return 2
     try:   # our own handlers: rclpy's shut the context down under a running callback

@@ -21,7 +21,7 @@ import time
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 
-from flipper_control.dds import configure_dds
+from flipper_control.dds import configure_dds, DiscoveryError
 from flipper_control.hardware.errors import SerialLinkError
 from flipper_control.hardware.pty_port import mock_link_path, PtyPort
 from flipper_control.namespace import (
@@ -311,13 +311,16 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     problem = check_arguments(args)
+    try:
+        configure_dds()   # before the children: they inherit what it sets
+    except DiscoveryError as error:
+        problem = problem or str(error)
     if problem:
         print(f'bringup: error: {problem}', file=sys.stderr)
         return 2
     robot = robot_name(args.namespace)
     run_dir = Path(args.runs_dir) / time.strftime(f'run-{robot}{"-" * bool(robot)}%Y%m%d-%H%M%S')
     supervisor = Supervisor(children(args, run_dir), run_dir / 'logs')
-    configure_dds()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     try:
         supervisor.watch = LivenessWatch([n for c in supervisor.members for n in c.nodes],

@@ -16,7 +16,7 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
-from flipper_control.dds import configure_dds
+from flipper_control.dds import configure_dds, DiscoveryError
 from flipper_control.namespace import driver_status, NamespaceError, robot_namespace
 from flipper_control.phases import phase_name
 from flipper_control.stop_signals import STOP_SIGNALS
@@ -393,7 +393,10 @@ def main(argv: list[str] | None = None) -> int:
         namespace = robot_namespace(args.namespace)
     except NamespaceError as error:
         parser.error(str(error))
-    configure_dds()
+    try:
+        configure_dds()
+    except DiscoveryError as error:
+        parser.error(str(error))
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     ctl = Ctl(args.timeout, namespace)
     for signum in STOP_SIGNALS:
