@@ -1,7 +1,10 @@
 """Several robots in one ROS graph, and flipperctl as an operator (namespaces, signals).
 
 Two bringups, robot1 and robot2, share this session's ROS domain; in its own module so that
-no root-namespace bringup runs beside them.
+no root-namespace bringup runs beside them. Timed, not `beside`: under SCHED_IDLE the twelve
+processes got no CPU for over a minute while the timed tests loaded both cores (fresh clone
+48 and a CI run: robot1's action server gone from the graph for 60 s), so they run in turn
+with the timed tests, at normal priority.
 """
 
 import math
@@ -30,7 +33,7 @@ from flipper_control.namespace import (
     robot_namespace,
 )
 
-pytestmark = [pytest.mark.system, pytest.mark.beside, pytest.mark.timeout(180)]
+pytestmark = [pytest.mark.system, pytest.mark.timeout(180)]
 
 ROBOTS = ('robot1', 'robot2')
 PARK_TOLERANCE_RAD = 0.03
@@ -75,14 +78,13 @@ def fleet(tmp_path_factory):
     processes = [NodeProcess([shutil.which('bringup'), '--namespace', robot, '--runs-dir',
                               str(folder), '--link', str(folder / f'maestro_{robot}'),
                               '--no-record', '--no-foxglove', '--no-state-publisher'])
-                 for robot in ROBOTS]   # under SCHED_IDLE: no process the tests do not use
+                 for robot in ROBOTS]
     yield folder
     for process in processes:
         process.stop(timeout=10.0)
 
 
-# The fleet runs beside the timed tests under SCHED_IDLE: while they load both cores its
-# processes get no CPU at all (vmstat: 0 % idle for up to a minute), so it waits longer.
+# Twelve processes start at once on two cores: their readiness waits longer than one set's.
 PATIENCE = 2.0
 
 
