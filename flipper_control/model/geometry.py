@@ -1,12 +1,17 @@
-"""Flipper geometry and constants, loaded and validated from config/flipper_geometry.yaml."""
+"""Flipper geometry and constants, loaded and validated from config/flipper_geometry.yaml.
 
-from dataclasses import dataclass, field
+An overlay (flipper_model fit's output) replaces some of its constants: the merged mapping is
+checked by the same schema and the same model run as the file alone.
+"""
+
+import copy
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from flipper_control.model.errors import GeometryError, ModelError
-from flipper_control.yaml_file import config_dir, read_yaml
+from flipper_control.yaml_file import check_schema, config_dir, read_yaml
 
 DEFAULT_GEOMETRY_FILE = 'flipper_geometry.yaml'
 
@@ -72,11 +77,66 @@ class Geometry:
     servo_speed_rad_s: float
     # Excluded from hashing so a Geometry can key the model's caches.
     flipper_types: dict = field(default_factory=dict, hash=False, compare=False)
+    # The schema-checked mapping this was built from (with_values rebuilds from it).
+    source: dict = field(default_factory=dict, hash=False, compare=False, repr=False)
 
     def with_pivot_offset(self, pivot_offset: float) -> 'Geometry':
         """Return a copy with another L1 (used when fitting it)."""
-        from dataclasses import replace
-        return replace(self, pivot_offset=pivot_offset)
+        return replace(self, pivot_offset=pivot_offset,
+                       source={**self.source, 'pivot_offset_m': pivot_offset})
+
+    def value(self, name: str) -> float:
+        """Return the constant at a dotted path of the geometry file, e.g. 'body.mass_kg'."""
+        value = self.source
+        for part in name.split('.'):
+            value = value[part]
+        return float(value)
+
+    def with_values(self, values: dict[str, float]) -> 'Geometry':
+        """Return a copy with the constants at dotted paths replaced.
+
+        No schema check: a fit keeps them within its bounds.
+        """
+        return _build(merged(self.source, nested(values)))
+
+
+def nested(values: dict[str, float]) -> dict:
+    """{'body.mass_kg': 2.0} -> {'body': {'mass_kg': 2.0}}: a geometry file's layout."""
+    tree: dict = {}
+    for name, value in values.items():
+        *parents, leaf = name.split('.')
+        branch = tree
+        for part in parents:
+            branch = branch.setdefault(part, {})
+        branch[leaf] = value
+    return tree
+
+
+def merged(base: dict, overlay: dict) -> dict:
+    """Return a deep copy of base with overlay's leaves in place of its own."""
+    result = copy.deepcopy(base)
+    for key, value in overlay.items():
+        if isinstance(value, dict) and isinstance(result.get(key), dict):
+            result[key] = merged(result[key], value)
+        else:
+            result[key] = value
+    return result
+
+
+def overlay_paths(overlay: dict, base: dict, prefix: str = '') -> list[str]:
+    """Return the dotted paths of overlay's leaves; GeometryError for one the base file lacks."""
+    paths = []
+    for key, value in overlay.items():
+        path = f'{prefix}{key}'
+        if not isinstance(base, dict) or key not in base:
+            raise GeometryError(f'{path} is not a constant of the geometry file')
+        if isinstance(value, dict):
+            paths += overlay_paths(value, base[key], f'{path}.')
+        elif isinstance(base[key], dict):
+            raise GeometryError(f'{path} is a section of the geometry file, not a constant')
+        else:
+            paths.append(path)
+    return paths
 
 
 def _build(raw: dict) -> Geometry:
@@ -95,6 +155,7 @@ def _build(raw: dict) -> Geometry:
         body=Body(**raw['body']),
         rated_torque_nm=servo['rated_torque_nm'], servo_speed_rad_s=servo['speed_rad_s'],
         flipper_types=raw['flipper_types'],
+        source=raw,
     )
 
 
@@ -122,10 +183,34 @@ def _check_model_runs(path: Path, geometry: Geometry) -> None:
         raise GeometryError(f'{path}: the model cannot use these values: {error}') from error
 
 
-def load_geometry(path: str | Path | None = None) -> Geometry:
-    """Load and validate a geometry file (default: config/flipper_geometry.yaml)."""
+OVERLAY_RECORD = 'fit'   # an overlay's record of the fit that made it, not a constant
+
+
+def read_overlay(path: str | Path, base: dict) -> dict:
+    """Return the constants of an overlay file; GeometryError for one the base lacks."""
+    raw = read_yaml(Path(path), GeometryError, 'geometry overlay')
+    if not isinstance(raw, dict):
+        raise GeometryError(f'{path}: a geometry overlay is a mapping of constants')
+    raw.pop(OVERLAY_RECORD, None)
+    try:
+        overlay_paths(raw, base)
+    except GeometryError as error:
+        raise GeometryError(f'{path}: {error}') from error
+    return raw
+
+
+def load_geometry(path: str | Path | None = None,
+                  overlay: str | Path | None = None) -> Geometry:
+    """Load and validate a geometry file (default: config/flipper_geometry.yaml).
+
+    With an overlay (flipper_model fit's output), its constants replace the file's.
+    """
     path = Path(path) if path else config_dir() / DEFAULT_GEOMETRY_FILE
     raw = read_yaml(path, GeometryError, 'geometry file', schema='flipper_geometry')
+    if overlay:
+        path = Path(overlay)
+        raw = merged(raw, read_overlay(path, raw))
+        check_schema(raw, 'flipper_geometry', str(path), GeometryError)
     _check_cross_fields(path, raw)
     geometry = _build(raw)
     _check_model_runs(path, geometry)

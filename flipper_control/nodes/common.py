@@ -38,6 +38,9 @@ from flipper_control.stop_signals import STOP_SIGNALS
 from flipper_control.yaml_file import safe_load, yaml_problem
 
 T = TypeVar('T')
+# The parameter of every node that runs the model (estimator, gait_phase, mock_hardware).
+GEOMETRY_OVERLAY_HELP = ('geometry overlay YAML of fitted constants over the geometry file '
+                         '(flipper_model fit --out); empty = none')
 
 
 def describe(description: str, read_only: bool = False, float_range: tuple | None = None,

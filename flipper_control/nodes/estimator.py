@@ -24,6 +24,7 @@ from flipper_control.model.kinematics import servo_from_spread, SIDES
 from flipper_control.nodes.common import (
     ConfigurationError,
     describe,
+    GEOMETRY_OVERLAY_HELP,
     polled_node,
     read_parameters,
     refuse_sim_time_change,
@@ -45,6 +46,7 @@ class EstimatorParameters:
     """The node's parameters as declared (names and meanings in the descriptors)."""
 
     geometry_file: str
+    geometry_overlay: str
     exact_model: bool
     take_period_s: float
 
@@ -56,6 +58,7 @@ class Estimator(Node):
         self.declare_parameter('geometry_file', '', describe(
             'model geometry YAML (drag form included); empty = config/flipper_geometry.yaml',
             True))
+        self.declare_parameter('geometry_overlay', '', describe(GEOMETRY_OVERLAY_HELP, True))
         self.declare_parameter('exact_model', False, describe(
             'evaluate the model exactly per message (0.5 ms) instead of on its table '
             '(11 us; interpolation error in docs/model.md)', True))
@@ -67,7 +70,8 @@ class Estimator(Node):
         self.base_frame = robot_frame(self, BASE_FRAME)
         self.side_frames = [robot_frame(self, flipper_frame(side)) for side in SIDES]
         try:
-            self.geometry = load_geometry(self.params.geometry_file or None)
+            self.geometry = load_geometry(self.params.geometry_file or None,
+                                          self.params.geometry_overlay or None)
         except ModelError as error:
             raise ConfigurationError(str(error)) from error
         self.table = None if self.params.exact_model else ModelTable(self.geometry)

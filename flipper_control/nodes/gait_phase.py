@@ -35,6 +35,7 @@ from flipper_control.model.stroke import predict_swim
 from flipper_control.nodes.common import (
     ConfigurationError,
     describe,
+    GEOMETRY_OVERLAY_HELP,
     ESTOP_STATE_TOPIC,
     LATCHED_QOS,
     read_parameters,
@@ -79,6 +80,7 @@ class GaitParameters:
     presets_file: str
     calibration_file: str
     geometry_file: str
+    geometry_overlay: str
     default_preset: str
 
 
@@ -97,6 +99,7 @@ class GaitPhase(Node):
                                describe('calibration YAML: swing speed and travel limits', True))
         self.declare_parameter('geometry_file', '', describe('model geometry YAML; empty = '
                                                              'config/flipper_geometry.yaml', True))
+        self.declare_parameter('geometry_overlay', '', describe(GEOMETRY_OVERLAY_HELP, True))
         self.declare_parameter('default_preset', 'forward_85', describe(
             'preset used by flipper/start and cmd_vel before any set_gait'))
         self.params = read_parameters(self, GaitParameters)
@@ -159,7 +162,8 @@ class GaitPhase(Node):
         try:
             self.presets = load_presets(self.params.presets_file)
             calibration = load_calibration(self.params.calibration_file)
-            self.geometry = load_geometry(self.params.geometry_file or None)
+            self.geometry = load_geometry(self.params.geometry_file or None,
+                                          self.params.geometry_overlay or None)
         except (GaitError, CalibrationError, ModelError) as error:
             raise ConfigurationError(str(error)) from error
         if self.params.default_preset not in self.presets:

@@ -33,6 +33,7 @@ from flipper_control.model.kinematics import SIDES
 from flipper_control.nodes.common import (
     ConfigurationError,
     describe,
+    GEOMETRY_OVERLAY_HELP,
     port_or_mock_link,
     read_parameters,
     robot_frame,
@@ -69,6 +70,7 @@ class MockParameters:
     servo_time_constant_s: float
     servo_load: bool
     stop_linger_s: float
+    geometry_overlay: str
 
 
 class MockHardware(Node):
@@ -102,10 +104,12 @@ class MockHardware(Node):
             float_range=(0.0, 10.0)))
         self.declare_parameter('servo_load', False, describe(
             'slow spread servos by the membrane torque of the model (stall above rated)', True))
+        self.declare_parameter('geometry_overlay', '', describe(
+            f'{GEOMETRY_OVERLAY_HELP}, for the simulated water and servos', True))
         self.params = read_parameters(self, MockParameters)
         try:
             self.calibration = load_calibration(self.params.calibration_file)
-            geometry = load_geometry()
+            geometry = load_geometry(None, self.params.geometry_overlay or None)
         except (CalibrationError, ModelError) as error:
             raise ConfigurationError(str(error)) from error
         self.device = MockMaestro(channel_count=self.params.channel_count, crc=self.params.crc,

@@ -24,6 +24,8 @@ from rclpy.signals import SignalHandlerOptions
 from flipper_control.dds import configure_dds, DiscoveryError
 from flipper_control.hardware.errors import SerialLinkError
 from flipper_control.hardware.pty_port import mock_link_path, PtyPort
+from flipper_control.model.errors import ModelError
+from flipper_control.model.geometry import load_geometry
 from flipper_control.namespace import (
     namespace_ros_args,
     NamespaceError,
@@ -98,15 +100,18 @@ def children(args: argparse.Namespace, run_dir: Path) -> list[Child]:
     port = args.hardware or args.link
     deadman = bool(args.hardware) if args.deadman is None else args.deadman
     result = []
+    # The model's users: the mock's water, the gait's prediction and the estimator.
+    overlay = (f'geometry_overlay:={Path(args.geometry_overlay).resolve()}',
+               ) if args.geometry_overlay else ()
     if not args.hardware:
         result.append(Child('mock_hardware', node_command('mock_hardware', namespace, params,
-                                                          f'link_path:={args.link}')))
+                                                          f'link_path:={args.link}', *overlay)))
     result += [
         Child('servo_driver', node_command('servo_driver', namespace, params, f'port:={port}',
                                            'autostart:=true',
                                            f'require_estop_lock:={str(deadman).lower()}')),
-        Child('gait_phase', node_command('gait_phase', namespace, params)),
-        Child('estimator', node_command('estimator', namespace, params)),
+        Child('gait_phase', node_command('gait_phase', namespace, params, *overlay)),
+        Child('estimator', node_command('estimator', namespace, params, *overlay)),
     ]
     if args.state_publisher:   # for ROS tools (RViz2, tf2); not worth a swim either
         result.append(Child('state_publisher', node_command('state_publisher', namespace,
@@ -252,6 +257,11 @@ def check_arguments(args: argparse.Namespace) -> str | None:
         check_params_files(['--params-file', args.params_file])
     except ConfigurationError as error:
         return str(error)
+    if args.geometry_overlay:
+        try:
+            load_geometry(None, args.geometry_overlay)
+        except ModelError as error:
+            return str(error)
     if args.hardware:
         try:
             mode = os.stat(args.hardware).st_mode
@@ -297,6 +307,8 @@ def _parser() -> argparse.ArgumentParser:
                         help=f'run these nodes (default {",".join(COMPOSED)}) in one '
                              'flipper_container process, on one executor, instead of one '
                              'process each')
+    parser.add_argument('--geometry-overlay', metavar='YAML', help='fitted constants '
+                        '(flipper_model fit --out) for the mock, the gait and the estimator')
     parser.add_argument('--no-foxglove', dest='foxglove', action='store_false',
                         help='do not start the Foxglove live view (foxglove_server)')
     parser.add_argument('--deadman', action=argparse.BooleanOptionalAction,

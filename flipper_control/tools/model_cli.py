@@ -27,10 +27,22 @@ from flipper_control.model.claims import (
 )
 from flipper_control.model.errors import ModelError
 from flipper_control.model.evaluate import evaluate
+from flipper_control.model.fit import (
+    at_bounds,
+    CONSTANTS,
+    constants_markdown,
+    DEFAULT_CONSTANTS,
+    fit,
+    overlay_document,
+    PAPER_CONSTANTS,
+    POSE_NOISE_M,
+    runs_markdown,
+)
 from flipper_control.model.geometry import Geometry, load_geometry
 from flipper_control.model.hydro import hydrodynamics, MAX_WATER_SPEED_M_S, swing_speed
 from flipper_control.model.kinematics import servo_from_spread, sub_spread_angles
 from flipper_control.model.membrane import design_stretch, elongations, initial_length_curve
+from flipper_control.model.runs import paper_runs, read_table, read_track
 from flipper_control.model.stroke import FLIPPER_TYPES, predict_swim, stroke_series, StrokeParams
 from flipper_control.robot.description import robot_urdf
 from flipper_control.robot.errors import DescriptionError
@@ -270,6 +282,61 @@ def _urdf(geometry: Geometry, args: argparse.Namespace) -> None:
         print(text, end='')
 
 
+TABLE_SUFFIXES = ('.yaml', '.yml')
+
+
+def _fit_runs(geometry: Geometry, args: argparse.Namespace) -> list:
+    """Every run named: YAML tables, bags (a file or a rosbag2 folder), the paper's table."""
+    runs = []
+    for source in args.runs:
+        runs += (read_table(source) if Path(source).suffix in TABLE_SUFFIXES
+                 else [read_track(source, geometry, args.pose_topic)])
+    if args.paper:
+        runs += paper_runs(geometry)
+    if not runs:
+        raise ModelError('fit needs runs: bags, YAML tables of measured runs, or --paper')
+    names = [run.name for run in runs]
+    if twice := sorted({name for name in names if names.count(name) > 1}):
+        raise ModelError(f'two runs are named {twice[0]!r}: give each run its own name')
+    return runs
+
+
+def _fit_constants(args: argparse.Namespace) -> tuple[str, ...]:
+    if args.constants:
+        return tuple(name.strip() for name in args.constants.split(','))
+    return PAPER_CONSTANTS if args.paper and not args.runs else DEFAULT_CONSTANTS
+
+
+def _fit(geometry: Geometry, args: argparse.Namespace) -> None:
+    if not (math.isfinite(args.noise_m) and 0.0 < args.noise_m <= 1.0):
+        raise ModelError(f'--noise-m must be in (0, 1] m, got {args.noise_m:g}')
+    runs, names = _fit_runs(geometry, args), _fit_constants(args)
+    result = fit(geometry, runs, names, args.noise_m)
+    print(f'fit of {len(names)} constants to {len(runs)} runs '
+          f'({result.evaluations} model evaluations)\n')
+    print(constants_markdown(result))
+    for name in at_bounds(result):
+        print(f'\n{name} ended at its bound: these runs push it past what is physical')
+    print()
+    print(runs_markdown(result, runs))
+    if args.out:
+        _write_overlay(Path(args.out), overlay_document(result, [run.name for run in runs]),
+                       args.geometry)
+
+
+def _write_overlay(path: Path, document: dict, geometry_file: str | None) -> None:
+    import yaml
+
+    header = ('# Fitted constants (flipper_model fit); load with geometry_overlay:=PATH.\n'
+              '# "fit" records where they came from; the geometry loader skips it.\n')
+    try:
+        path.write_text(header + yaml.safe_dump(document, sort_keys=False))
+    except OSError as error:
+        raise ModelError(f'cannot write {path}: {error.strerror}') from error
+    load_geometry(geometry_file, path)   # the loaders' own check, before anyone uses it
+    print(f'\nwrote {path}')
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser (also used by the docs test)."""
     parser = argparse.ArgumentParser(prog='flipper_model', description=__doc__)
@@ -310,6 +377,20 @@ def build_parser() -> argparse.ArgumentParser:
                         'urdf/flipper_robot.urdf)')
     ur.add_argument('--out', help='write it here instead of printing it')
     ur.set_defaults(run=_urdf)
+    fi = sub.add_parser('fit', help='fit uncertain constants to measured runs, with intervals, '
+                        'and write a geometry overlay')
+    fi.add_argument('runs', nargs='*', help='bags (an .mcap or a rosbag2 folder) with a pose '
+                    'source, and YAML tables of measured runs (.yaml)')
+    fi.add_argument('--paper', action='store_true',
+                    help="add the paper's section-6 distances as runs")
+    fi.add_argument('--constants', help='comma-separated constants to fit (default '
+                    f'{",".join(DEFAULT_CONSTANTS)}; with --paper alone '
+                    f'{",".join(PAPER_CONSTANTS)}); known: {", ".join(CONSTANTS)}')
+    fi.add_argument('--pose-topic', help="a bag's pose topic, if it has several")
+    fi.add_argument('--noise-m', type=float, default=POSE_NOISE_M,
+                    help='measurement noise floor of a pose or distance (m)')
+    fi.add_argument('--out', help='write the overlay YAML of the fitted constants here')
+    fi.set_defaults(run=_fit)
     return parser
 
 
