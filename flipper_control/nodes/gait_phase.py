@@ -35,8 +35,8 @@ from flipper_control.model.stroke import predict_swim
 from flipper_control.nodes.common import (
     ConfigurationError,
     describe,
-    GEOMETRY_OVERLAY_HELP,
     ESTOP_STATE_TOPIC,
+    GEOMETRY_OVERLAY_HELP,
     LATCHED_QOS,
     read_parameters,
     refuse_sim_time_change,
