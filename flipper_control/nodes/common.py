@@ -163,26 +163,35 @@ class ConfigurationError(Exception):
     """A node cannot start with its parameters; main() prints one line and exits 2."""
 
 
-# rclpy.experimental.EventsExecutor is left out: with our lifecycle node it spun at 100 % CPU,
-# never ran the node's callbacks and ignored SIGTERM (docs/benchmarks.md).
-EXECUTORS = ('single', 'multi')
+# rclpy.experimental.EventsExecutor (C++, no wait set rebuilt per wake-up): a bare 50 Hz timer
+# node costs a third of its SingleThreadedExecutor's CPU (docs/benchmarks.md). It takes no
+# guard condition, so a node that needs one (USES_GUARD_CONDITION) runs on the single one.
+EXECUTORS = ('events', 'single', 'multi')
+DEFAULT_EXECUTOR = 'events'
 
 
 def declare_executor(node: Node) -> None:
     """Declare the read-only `executor` parameter that run_node spins the node with."""
-    node.declare_parameter('executor', 'single', describe(
-        'single = SingleThreadedExecutor, multi = MultiThreadedExecutor '
-        '(see docs/benchmarks.md)', read_only=True))
+    node.declare_parameter('executor', DEFAULT_EXECUTOR, describe(
+        'events = rclpy.experimental.EventsExecutor, single = SingleThreadedExecutor, '
+        'multi = MultiThreadedExecutor (see docs/benchmarks.md)', read_only=True))
     if node.get_parameter('executor').value not in EXECUTORS:
         raise ConfigurationError(f'executor must be one of {EXECUTORS}, got '
                                  f'{node.get_parameter("executor").value!r}')
 
 
-def _executor(node: Node):
+def _executor(nodes: list[Node]):
+    """Return the first node's `executor` (events by default); single if one needs a guard."""
     from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
 
-    name = node.get_parameter('executor').value if node.has_parameter('executor') else 'single'
-    return MultiThreadedExecutor() if name == 'multi' else SingleThreadedExecutor()
+    first = nodes[0]
+    name = (first.get_parameter('executor').value if first.has_parameter('executor')
+            else DEFAULT_EXECUTOR)
+    if name == 'events' and any(getattr(node, 'USES_GUARD_CONDITION', False) for node in nodes):
+        name = 'single'
+    return {'events': EventsExecutor, 'multi': MultiThreadedExecutor}.get(
+        name, SingleThreadedExecutor)()
 
 
 def _one_line(error: Exception) -> str:
@@ -248,29 +257,27 @@ class _SignalWake:
     """Wake the executor from a thread when a stop signal arrives.
 
     Python runs a signal handler only once the executor's wait returns, so a thread reads
-    the wake-up pipe and triggers a guard condition. The trigger and the guard's destroy
-    share a lock, and the guard is destroyed before the node is: the thread never touches
-    an entity the main thread is destroying (the suspect of a destroy_node that never
-    returned, with the signals already ignored).
+    the wake-up pipe and wakes the executor (its own guard condition, or the events
+    executor's queue). The wake and close share a lock: the thread never wakes an executor
+    the main thread is shutting down (the suspect of a destroy_node that never returned,
+    with the signals already ignored).
     """
 
-    def __init__(self, node: Node, read_end: int, stop: threading.Event) -> None:
-        self._node, self._read_end, self._stop = node, read_end, stop
+    def __init__(self, executor, read_end: int, stop: threading.Event) -> None:
+        self._executor, self._read_end, self._stop = executor, read_end, stop
         self._lock = threading.Lock()
-        self._guard = node.create_guard_condition(lambda: None)
         threading.Thread(target=self._watch, name='stop-signal', daemon=True).start()
 
     def _watch(self) -> None:
         os.read(self._read_end, 1)
         self._stop.set()
         with self._lock:
-            if self._guard is not None:
-                self._guard.trigger()
+            if self._executor is not None:
+                self._executor.wake()
 
     def close(self) -> None:
         with self._lock:
-            self._node.destroy_guard_condition(self._guard)
-            self._guard = None
+            self._executor = None
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
@@ -328,10 +335,10 @@ def _spin(nodes: list[Node], stop: threading.Event, wakeup: int) -> None:
     The executor is shut down and released here, before the nodes are destroyed: one
     collected later touches destroyed handles (an "Exception ignored" traceback at exit).
     """
-    executor = _executor(nodes[0])
+    executor = _executor(nodes)
     for node in nodes:
         executor.add_node(node)
-    wake = _SignalWake(nodes[0], wakeup, stop)
+    wake = _SignalWake(executor, wakeup, stop)
     done = [until for node in nodes if (until := getattr(node, 'done', None)) is not None]
     try:
         while rclpy.ok() and not stop.is_set() and not any(until.is_set() for until in done):

@@ -85,6 +85,8 @@ class FoxgloveParameters:
 
 
 class FoxgloveServer(Node):
+    USES_GUARD_CONDITION = True   # the SDK's thread wakes _sync_subscriptions through one
+
     def __init__(self, node_name: str = 'foxglove_server', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         self.declare_parameter('host', '127.0.0.1', describe(
