@@ -422,11 +422,11 @@ def _slow_calibration(tmp_path):
 
 def test_unknown_executor_is_a_one_line_configuration_error():
     import subprocess
-    result = subprocess.run([executable('servo_driver'), '--ros-args', '-p', 'executor:=events'],
+    result = subprocess.run([executable('servo_driver'), '--ros-args', '-p', 'executor:=fast'],
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
-    assert result.stderr.strip() == ("error: executor must be one of ('single', 'multi'), "
-                                     "got 'events'")
+    assert result.stderr.strip() == ("error: executor must be one of ('events', 'single', "
+                                     "'multi'), got 'fast'")
 
 
 def test_sigint_parks_then_stops_pulses(process_rig):

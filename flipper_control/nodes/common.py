@@ -164,8 +164,8 @@ class ConfigurationError(Exception):
 
 
 # rclpy.experimental.EventsExecutor (C++, no wait set rebuilt per wake-up): a bare 50 Hz timer
-# node costs a third of its SingleThreadedExecutor's CPU (docs/benchmarks.md). It takes no
-# guard condition, so a node that needs one (USES_GUARD_CONDITION) runs on the single one.
+# node costs a third of its SingleThreadedExecutor's CPU (docs/benchmarks.md). A node class
+# with a SINGLE_EXECUTOR_REASON runs on the single one, and so does a process holding it.
 EXECUTORS = ('events', 'single', 'multi')
 DEFAULT_EXECUTOR = 'events'
 
@@ -181,14 +181,14 @@ def declare_executor(node: Node) -> None:
 
 
 def _executor(nodes: list[Node]):
-    """Return the first node's `executor` (events by default); single if one needs a guard."""
+    """Return the first node's `executor` (events by default); single if one needs it."""
     from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
     from rclpy.experimental import EventsExecutor
 
     first = nodes[0]
     name = (first.get_parameter('executor').value if first.has_parameter('executor')
             else DEFAULT_EXECUTOR)
-    if name == 'events' and any(getattr(node, 'USES_GUARD_CONDITION', False) for node in nodes):
+    if name == 'events' and any(getattr(node, 'SINGLE_EXECUTOR_REASON', '') for node in nodes):
         name = 'single'
     return {'events': EventsExecutor, 'multi': MultiThreadedExecutor}.get(
         name, SingleThreadedExecutor)()

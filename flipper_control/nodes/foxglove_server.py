@@ -85,7 +85,9 @@ class FoxgloveParameters:
 
 
 class FoxgloveServer(Node):
-    USES_GUARD_CONDITION = True   # the SDK's thread wakes _sync_subscriptions through one
+    # The SDK's thread wakes _sync_subscriptions through a guard condition; the events
+    # executor takes none (RuntimeError: Guard conditions not supported).
+    SINGLE_EXECUTOR_REASON = 'a guard condition'
 
     def __init__(self, node_name: str = 'foxglove_server', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
