@@ -163,11 +163,14 @@ class ConfigurationError(Exception):
     """A node cannot start with its parameters; main() prints one line and exits 2."""
 
 
-# rclpy.experimental.EventsExecutor (C++, no wait set rebuilt per wake-up): a bare 50 Hz timer
-# node costs a third of its SingleThreadedExecutor's CPU (docs/benchmarks.md). A node class
-# with a SINGLE_EXECUTOR_REASON runs on the single one, and so does a process holding it.
+# rclpy.experimental.EventsExecutor (C++, no wait set rebuilt per wake-up) runs the same
+# callbacks for 0.42 of SingleThreadedExecutor's CPU (docs/benchmarks.md), but not with the
+# same semantics: a timer's events queue while its callback runs and fire after the timer is
+# destroyed, guard conditions are refused, and an action server once stopped answering. A
+# node class that is safe on it says EVENTS_EXECUTOR = True (consumers, the mock); a process
+# runs on it only if every node in it does.
 EXECUTORS = ('events', 'single', 'multi')
-DEFAULT_EXECUTOR = 'events'
+DEFAULT_EXECUTOR = 'single'
 
 
 def declare_executor(node: Node) -> None:
@@ -181,15 +184,16 @@ def declare_executor(node: Node) -> None:
 
 
 def _executor(nodes: list[Node]):
-    """Return the first node's `executor` (events by default); single if one needs it."""
+    """Return the first node's `executor` if declared; else events if every node takes it."""
     from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
     from rclpy.experimental import EventsExecutor
 
     first = nodes[0]
-    name = (first.get_parameter('executor').value if first.has_parameter('executor')
-            else DEFAULT_EXECUTOR)
-    if name == 'events' and any(getattr(node, 'SINGLE_EXECUTOR_REASON', '') for node in nodes):
-        name = 'single'
+    if first.has_parameter('executor'):
+        name = first.get_parameter('executor').value
+    else:
+        name = ('events' if all(getattr(node, 'EVENTS_EXECUTOR', False) for node in nodes)
+                else DEFAULT_EXECUTOR)
     return {'events': EventsExecutor, 'multi': MultiThreadedExecutor}.get(
         name, SingleThreadedExecutor)()
 

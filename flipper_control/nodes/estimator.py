@@ -52,6 +52,8 @@ class EstimatorParameters:
 
 
 class Estimator(Node):
+    EVENTS_EXECUTOR = True   # consumes on a take timer; each estimate stamped as its input
+
     def __init__(self, node_name: str = 'estimator', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         self.add_on_set_parameters_callback(refuse_sim_time_change)

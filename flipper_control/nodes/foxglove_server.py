@@ -85,10 +85,6 @@ class FoxgloveParameters:
 
 
 class FoxgloveServer(Node):
-    # The SDK's thread wakes _sync_subscriptions through a guard condition; the events
-    # executor takes none (RuntimeError: Guard conditions not supported).
-    SINGLE_EXECUTOR_REASON = 'a guard condition'
-
     def __init__(self, node_name: str = 'foxglove_server', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         self.declare_parameter('host', '127.0.0.1', describe(

@@ -85,10 +85,6 @@ class GaitParameters:
 
 
 class GaitPhase(Node):
-    # On the events executor, under the suite's load, its action server once stopped
-    # answering get_result for 60 s (test_bringup_sigint, the composed set): not for a Swim.
-    SINGLE_EXECUTOR_REASON = 'the Swim action server'
-
     def __init__(self, node_name: str = 'gait_phase', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         self.add_on_set_parameters_callback(refuse_sim_time_change)

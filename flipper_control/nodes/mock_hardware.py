@@ -74,6 +74,8 @@ class MockParameters:
 
 
 class MockHardware(Node):
+    EVENTS_EXECUTOR = True   # each step stamped when its shafts are sampled
+
     def __init__(self, node_name: str = 'mock_hardware', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         self.declare_parameter('link_path', '', describe(
@@ -153,7 +155,9 @@ class MockHardware(Node):
 
     def _publish(self) -> None:
         """Step the servo shafts and publish them: the true angles a real robot hides."""
-        now = time.monotonic()
+        # The stamp is the instant the shafts are stepped to, taken with it: not after a wait
+        # for the serial thread's lock (the body's steps are then the stamps' steps).
+        now, stamp = time.monotonic(), self.get_clock().now().to_msg()
         with self.lock:
             self.device.step(now)
             positions = self.device.positions()
@@ -163,7 +167,6 @@ class MockHardware(Node):
         self._last_step = now
         before = self.servos.angles.copy()
         shafts = self.servos.step(dt, commanded, self._load(commanded))
-        stamp = self.get_clock().now().to_msg()
         message = JointState(name=list(JOINTS))
         message.header.stamp, message.header.frame_id = stamp, self.base_frame
         message.position = np.where(np.isfinite(commanded), shafts, math.nan).tolist()

@@ -46,6 +46,8 @@ class RecorderParameters:
 
 
 class Recorder(Node):
+    EVENTS_EXECUTOR = True   # consumes on a take timer; log time is the DDS arrival time
+
     def __init__(self, node_name: str = 'recorder', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         self.add_on_set_parameters_callback(refuse_sim_time_change)

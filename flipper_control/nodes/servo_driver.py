@@ -180,7 +180,10 @@ class ServoDriver(LifecycleNode):
         a configure request); an activation held back by require_estop_lock, when the lock
         is heard.
         """
+        if self._autostart_timer is None:   # an events executor's queued tick, after destroy
+            return
         self.destroy_timer(self._autostart_timer)
+        self._autostart_timer = None
         if (self._failed_calibration is not None
                 and file_stamp(self.params.calibration_file) == self._failed_calibration):
             self._retry_autostart()

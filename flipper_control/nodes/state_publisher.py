@@ -54,6 +54,8 @@ class StatePublisherParameters:
 
 
 class StatePublisher(Node):
+    EVENTS_EXECUTOR = True   # consumes joint_states on a take timer
+
     def __init__(self, node_name: str = 'state_publisher', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         self.tf_message = tf_message_class()
