@@ -121,6 +121,54 @@ def polled_node(node: Node) -> Node:
                 context=node.context, start_parameter_services=False, enable_rosout=False)
 
 
+class SubscriptionThread:
+    """One subscription on a side node spun by a thread of its own, off the node's executor.
+
+    The command path (servo_driver): the node's executor rebuilds its wait set from every
+    entity it holds (lifecycle, parameter and e-stop services, timers) at each wake-up, and
+    a command waited behind that; the side node holds this subscription alone. The callback
+    runs on the thread: what it touches must be safe beside the node's executor. An
+    exception in it is logged and the thread spins on (the driver's watchdog stays armed).
+    """
+
+    def __init__(self, node: Node, name: str, msg_type, topic: str, callback, qos) -> None:
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._owner, self._callback = node, callback
+        self.node = Node(f'_{node.get_name()}_{name}', namespace=node.get_namespace(),
+                         context=node.context, start_parameter_services=False,
+                         enable_rosout=False)
+        self.node.create_subscription(msg_type, topic, self._guarded, qos)
+        self._executor = SingleThreadedExecutor(context=node.context)
+        self._executor.add_node(self.node)
+        self._running = True
+        self._thread = threading.Thread(target=self._spin, name=f'{name}-subscription',
+                                        daemon=True)
+        self._thread.start()
+
+    def _guarded(self, message) -> None:
+        try:
+            self._callback(message)
+        except Exception as error:   # noqa: BLE001 - a bad message must not end the lane
+            self._owner.get_logger().error(f'{type(error).__name__} in a {type(message).__name__} '
+                                           f'callback: {error}', throttle_duration_sec=2.0)
+
+    def _spin(self) -> None:
+        while self._running and self.node.context.ok():
+            try:
+                self._executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+            except ExternalShutdownException:
+                return
+
+    def close(self) -> None:
+        """Return once the thread has ended (its callback finished); destroy the side node."""
+        self._running = False
+        self._executor.wake()
+        self._thread.join(timeout=TEARDOWN_BOUND_S)
+        self._executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+
+
 def arrival_ns(node: Node, info: dict) -> int:
     """Return when a taken message arrived (ns).
 

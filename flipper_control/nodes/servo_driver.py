@@ -46,6 +46,7 @@ from flipper_control.nodes.common import (
     refuse_sim_time_change,
     robot_frame,
     run_node,
+    SubscriptionThread,
 )
 from flipper_control.robot.description import BASE_FRAME
 from flipper_control.yaml_file import config_dir
@@ -97,7 +98,6 @@ class ServoDriver(LifecycleNode):
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)   # safety: never sim time
         self.joint_pub = self.create_publisher(JointState, 'joint_states', 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(FlipperCommand, 'flipper/command', self._on_command, 10)
         self.create_subscription(Bool, 'estop_lock', self._on_estop_lock, 10)
         self.create_service(Trigger, 'estop', self._on_estop, qos_profile=ESTOP_SERVICE_QOS)
         self.create_subscription(Bool, ESTOP_REQUEST_TOPIC, self._on_estop_request,
@@ -113,6 +113,10 @@ class ServoDriver(LifecycleNode):
         self._failed_calibration: tuple | None = None   # file_stamp at a failed load
         # Twice a second: bringup takes diagnostics as the driver's heartbeat (1 s to stall).
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._diagnostics, clock=self.steady)
+        # Commands on a thread of their own: the executor of this node's many entities is not
+        # on the command path (docs/benchmarks.md, "Executors, round 2").
+        self.commands = SubscriptionThread(self, 'commands', FlipperCommand, 'flipper/command',
+                                           self._on_command, 10)
         self._apply_realtime(self.params.realtime_priority)
         if self.params.autostart:
             self._autostart_timer = self.create_timer(0.01, self._autostart_once,
@@ -300,6 +304,7 @@ class ServoDriver(LifecycleNode):
 
     def finish(self) -> None:
         """Park, then stop pulses and close the port, on any exit (Ctrl-C included)."""
+        self.commands.close()   # no command after the park
         if self.core is not None:
             self._park_and_wait()
         self._close()
@@ -323,7 +328,9 @@ class ServoDriver(LifecycleNode):
 
     # Commands and safety.
     def _on_command(self, message: FlipperCommand) -> None:
-        if self.core is None:
+        """On the command thread: core and io are taken once (a cleanup may clear them)."""
+        core, io = self.core, self.io
+        if core is None or io is None:
             return
         stamp = message.header.stamp
         age = None if stamp.sec == 0 and stamp.nanosec == 0 else (
@@ -331,15 +338,15 @@ class ServoDriver(LifecycleNode):
         values = (message.left.spread_angle, message.left.swing_angle,
                   message.right.spread_angle, message.right.swing_angle)
         with self.lock:
-            outcome, clamped = self.core.command(values, time.monotonic(), age)
+            outcome, clamped = core.command(values, time.monotonic(), age)
             unknown_phase = message.phase not in KNOWN_PHASES
-            self.core.counters.unknown_phase_commands += unknown_phase
+            core.counters.unknown_phase_commands += unknown_phase
         if unknown_phase:
             self.get_logger().warn(f'flipper/command with unknown phase {message.phase} (counted '
                                    'in diagnostics); a publisher of another interface version?',
                                    throttle_duration_sec=LOG_THROTTLE_S)
         if outcome == CommandOutcome.ACCEPTED:
-            self.io.wake()
+            io.wake()
             if clamped:
                 self.get_logger().warn(f'clamped {", ".join(clamped)} to the calibrated range',
                                        throttle_duration_sec=LOG_THROTTLE_S)
