@@ -178,7 +178,8 @@ class FitResult:
 
     def overlay(self) -> dict[str, float]:
         """Return the fitted constants at their dotted paths (tied ones included)."""
-        return fitted_values(self.geometry, dict(zip(self.names, self.values.tolist())))
+        return {path: self.geometry.value(path) for name in self.names
+                for path in (name, *CONSTANTS[name].ties)}
 
 
 def fitted_values(base: Geometry, values: dict[str, float]) -> dict[str, float]:

@@ -123,20 +123,16 @@ def merged(base: dict, overlay: dict) -> dict:
     return result
 
 
-def overlay_paths(overlay: dict, base: dict, prefix: str = '') -> list[str]:
-    """Return the dotted paths of overlay's leaves; GeometryError for one the base file lacks."""
-    paths = []
+def check_overlay(overlay: dict, base: dict, prefix: str = '') -> None:
+    """Raise GeometryError for an overlay leaf the base file lacks, or one on a section."""
     for key, value in overlay.items():
         path = f'{prefix}{key}'
         if not isinstance(base, dict) or key not in base:
             raise GeometryError(f'{path} is not a constant of the geometry file')
         if isinstance(value, dict):
-            paths += overlay_paths(value, base[key], f'{path}.')
+            check_overlay(value, base[key], f'{path}.')
         elif isinstance(base[key], dict):
             raise GeometryError(f'{path} is a section of the geometry file, not a constant')
-        else:
-            paths.append(path)
-    return paths
 
 
 def _build(raw: dict) -> Geometry:
@@ -193,7 +189,7 @@ def read_overlay(path: str | Path, base: dict) -> dict:
         raise GeometryError(f'{path}: a geometry overlay is a mapping of constants')
     raw.pop(OVERLAY_RECORD, None)
     try:
-        overlay_paths(raw, base)
+        check_overlay(raw, base)
     except GeometryError as error:
         raise GeometryError(f'{path}: {error}') from error
     return raw

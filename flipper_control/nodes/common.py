@@ -109,15 +109,16 @@ def qos_for(publishers, depth: int) -> QoSProfile:
     return QoSProfile(depth=depth, reliability=reliability, durability=durability)
 
 
-def polled_node(node: Node) -> Node:
-    """Return a hidden side node for subscriptions that no executor waits on.
+def polled_node(node: Node, role: str = 'polled') -> Node:
+    """Return a hidden side node `_<node>_<role>` for subscriptions off the node's executor.
 
     rclpy's executor pays a fixed cost per wake-up (it rebuilds its wait set from every
     entity): at a few hundred messages/s that cost, not the messages, is what a recorder or
     a viewer spends (docs/benchmarks.md). DDS still fills the side node's subscriptions; a
-    timer of the node drains them with take_all, one wake-up per period.
+    timer of the node drains them with take_all, one wake-up per period (or a
+    SubscriptionThread spins it).
     """
-    return Node(f'_{node.get_name()}_polled', namespace=node.get_namespace(),
+    return Node(f'_{node.get_name()}_{role}', namespace=node.get_namespace(),
                 context=node.context, start_parameter_services=False, enable_rosout=False)
 
 
@@ -135,9 +136,7 @@ class SubscriptionThread:
         from rclpy.executors import SingleThreadedExecutor
 
         self._owner, self._callback = node, callback
-        self.node = Node(f'_{node.get_name()}_{name}', namespace=node.get_namespace(),
-                         context=node.context, start_parameter_services=False,
-                         enable_rosout=False)
+        self.node = polled_node(node, name)
         self.node.create_subscription(msg_type, topic, self._guarded, qos)
         self._executor = SingleThreadedExecutor(context=node.context)
         self._executor.add_node(self.node)

@@ -8,6 +8,7 @@ from pathlib import Path
 import sys
 
 import numpy as np
+import yaml
 
 from flipper_control.hardware.errors import CalibrationError
 from flipper_control.model import experiments as ex
@@ -325,8 +326,6 @@ def _fit(geometry: Geometry, args: argparse.Namespace) -> None:
 
 
 def _write_overlay(path: Path, document: dict, geometry_file: str | None) -> None:
-    import yaml
-
     header = ('# Fitted constants (flipper_model fit); load with geometry_overlay:=PATH.\n'
               '# "fit" records where they came from; the geometry loader skips it.\n')
     try:
