@@ -146,34 +146,42 @@ def _bag_without_pose(path: Path) -> Path:
 
 @pytest.mark.unit
 def test_a_bag_of_commands_and_a_tracker_pose_is_a_track_in_the_frame_it_started_in(tmp_path):
-    """No joint_states: the commands' spreads become servo angles; PoseStamped is a pose."""
+    """No joint_states: the commands' spreads become servo angles; PoseStamped is a pose.
+
+    The bag is written by rosbags (an independent rosbag2 writer), as a pool-side recorder
+    of another stack would write it.
+    """
+    from bag_helpers import typestore
     from geometry_msgs.msg import PoseStamped
     from rclpy.serialization import serialize_message
+    from rosbags.rosbag2 import StoragePlugin, Writer
 
-    from flipper_control.bag.writer import BagWriter
     from flipper_control.model.kinematics import servo_from_spread
     from flipper_interfaces_msgs.msg import FlipperCommand
 
-    geometry, start_yaw = load_geometry(), 0.5
-    writer = BagWriter(tmp_path / 'pool')
-    writer.add_topic('/flipper/command', 'flipper_interfaces_msgs/msg/FlipperCommand')
-    writer.add_topic('/tracker/pose', 'geometry_msgs/msg/PoseStamped')
-    for i in range(20):
-        stamp_ns = 1_000_000_000 + i * 20_000_000
-        command = FlipperCommand()
-        command.header.stamp.sec, command.header.stamp.nanosec = divmod(stamp_ns, 10**9)
-        command.left.spread_angle, command.right.spread_angle = 0.05 * i, 0.1 * i
-        command.left.swing_angle = command.right.swing_angle = 0.01 * i
-        writer.write('/flipper/command', serialize_message(command), stamp_ns)
-        pose = PoseStamped()
-        pose.header.stamp = command.header.stamp
-        forward = 0.0 if i < 12 else 0.01 * (i - 11)   # at rest, then 1 cm a step forward
-        pose.pose.position.x = 2.0 + forward * math.cos(start_yaw)
-        pose.pose.position.y = -1.0 + forward * math.sin(start_yaw)
-        pose.pose.orientation.z, pose.pose.orientation.w = (math.sin(start_yaw / 2),
-                                                            math.cos(start_yaw / 2))
-        writer.write('/tracker/pose', serialize_message(pose), stamp_ns)
-    track = read_track(writer.close(), geometry)
+    geometry, start_yaw, bag = load_geometry(), 0.5, tmp_path / 'pool'
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        commands = writer.add_connection('/flipper/command',
+                                         'flipper_interfaces_msgs/msg/FlipperCommand',
+                                         typestore=typestore())
+        poses = writer.add_connection('/tracker/pose', 'geometry_msgs/msg/PoseStamped',
+                                      typestore=typestore())
+        for i in range(20):
+            stamp_ns = 1_000_000_000 + i * 20_000_000
+            command = FlipperCommand()
+            command.header.stamp.sec, command.header.stamp.nanosec = divmod(stamp_ns, 10**9)
+            command.left.spread_angle, command.right.spread_angle = 0.05 * i, 0.1 * i
+            command.left.swing_angle = command.right.swing_angle = 0.01 * i
+            writer.write(commands, stamp_ns, serialize_message(command))
+            pose = PoseStamped()
+            pose.header.stamp = command.header.stamp
+            forward = 0.0 if i < 12 else 0.01 * (i - 11)   # at rest, then 1 cm a step forward
+            pose.pose.position.x = 2.0 + forward * math.cos(start_yaw)
+            pose.pose.position.y = -1.0 + forward * math.sin(start_yaw)
+            pose.pose.orientation.z, pose.pose.orientation.w = (math.sin(start_yaw / 2),
+                                                                math.cos(start_yaw / 2))
+            writer.write(poses, stamp_ns, serialize_message(pose))
+    track = read_track(bag, geometry)
     assert track.spread[1] == pytest.approx(servo_from_spread(geometry, 0.1 * np.arange(20)))
     assert track.swing[0] == pytest.approx(0.01 * np.arange(20))
     assert track.time[-1] == pytest.approx(0.38)
