@@ -14,6 +14,7 @@ processes meanwhile. The driver's CPU (user + system, % of one core) is read fro
 """
 
 import argparse
+import itertools
 import os
 from pathlib import Path
 import signal
@@ -38,6 +39,7 @@ from flipper_control.hardware.realtime import make_process_realtime
 ROOT = Path(__file__).resolve().parents[1]
 CODES = 1500   # distinct swing targets cycled through
 BASELINE_REF = 'b6d7def'   # the first round's driver: feedback on the executor
+TICK = os.sysconf('SC_CLK_TCK')
 LOG = open(os.environ.get('FLIPPER_BENCH_LOG', os.devnull), 'w')   # the drivers' output
 
 
@@ -51,17 +53,26 @@ def normal_scheduling() -> None:
     os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
+def steal_ticks() -> int:
+    """CPU time the hypervisor gave to others (/proc/stat steal, all CPUs, in ticks)."""
+    return int(Path('/proc/stat').read_text().split()[8])
+
+
 def cpu_seconds(pid: int) -> float:
     fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    return (int(fields[11]) + int(fields[12])) / TICK
 
 
-def run_rate(publisher, rate: float, seconds: float, device, lock, joint) -> dict:
+def run_rate(publisher, rate: float, seconds: float, wire, joint,
+             during=None) -> dict:
+    """Publish at rate for seconds; match each frame at the wire to its command.
+
+    during(): called once a quarter into the run (the relay's silent window starts there).
+    """
     from flipper_interfaces_msgs.msg import FlipperCommand
 
     code_of = {joint.to_target(swing_for(i, joint)): i for i in range(CODES)}
-    with lock:
-        device.received.clear()
+    wire.clear()
     sent: dict[int, float] = {}
     count = int(rate * seconds)
     period = 1.0 / rate
@@ -69,31 +80,31 @@ def run_rate(publisher, rate: float, seconds: float, device, lock, joint) -> dic
     for index in range(count):
         while time.monotonic() < start + index * period:
             time.sleep(min(0.0005, max(0.0, start + index * period - time.monotonic())))
+        if during is not None and index == count // 4:
+            during()
         message = FlipperCommand()
         message.left.spread_angle = message.right.spread_angle = 1.0
         message.left.swing_angle = swing_for(index, joint)
         sent[index] = time.monotonic()
         publisher.publish(message)
     time.sleep(0.5)
-    with lock:
-        frames = [r for r in device.received if r.frame.command == Command.SET_MULTIPLE_TARGETS]
     latencies, seen = [], set()
-    for received in frames:
-        code = code_of.get(received.frame.values[1])
+    for stamp, left_swing in wire.frames():
+        code = code_of.get(left_swing)
         if code is None:
             continue
         # the newest command with this code sent before the frame arrived
-        candidates = [i for i in range(code, count, CODES) if sent[i] <= received.stamp]
+        candidates = [i for i in range(code, count, CODES) if sent[i] <= stamp]
         if candidates and candidates[-1] not in seen:
             seen.add(candidates[-1])
-            latencies.append(received.stamp - sent[candidates[-1]])
+            latencies.append(stamp - sent[candidates[-1]])
     latencies = np.array(latencies or [np.nan]) * 1e3
     return {'sent': count, 'lost': count - len(seen), 'p50': np.median(latencies),
             'p99': np.percentile(latencies, 99), 'max': latencies.max()}
 
 
 class Device:
-    """The mock Maestro on a pty, served in this process."""
+    """The mock Maestro on a pty, served in this process; frames timed as the mock reads them."""
 
     def __init__(self) -> None:
         self.link = Path(tempfile.mkdtemp()) / 'maestro'
@@ -103,9 +114,63 @@ class Device:
         self.server = MockServer(self.device, self.port, self.lock)
         self.server.start()
 
+    def clear(self) -> None:
+        with self.lock:
+            self.device.received.clear()
+
+    def frames(self) -> list[tuple[float, int]]:
+        """(arrival s, left swing target) of each Set Multiple Targets frame since clear()."""
+        with self.lock:
+            return [(r.stamp, r.frame.values[1]) for r in self.device.received
+                    if r.frame.command == Command.SET_MULTIPLE_TARGETS]
+
     def close(self) -> None:
         self.server.stop()
         self.port.close()
+
+
+class Relay:
+    """The probe at the wire: bench/wire_relay.py, a process between driver and device.
+
+    It delays the device's replies, can make the device silent, and times each target frame.
+    """
+
+    def __init__(self, device: Device, reply_delay_ms: float, silent_s: float) -> None:
+        self.link = device.link.with_name('relay')
+        self.process = subprocess.Popen(
+            [sys.executable, str(ROOT / 'bench' / 'wire_relay.py'), str(device.link),
+             str(self.link), '--reply-delay-ms', str(reply_delay_ms), '--silent-s',
+             str(silent_s)], stdout=subprocess.PIPE, text=True)
+        self._frames: list[tuple[float, int]] = []
+        self._lock = threading.Lock()
+        threading.Thread(target=self._read, daemon=True).start()
+        deadline = time.monotonic() + 10
+        while not self.link.exists():
+            if time.monotonic() > deadline or self.process.poll() is not None:
+                sys.exit('the wire relay did not start')
+            time.sleep(0.01)
+
+    def _read(self) -> None:
+        for line in self.process.stdout:
+            stamp_ns, _first, *targets = map(int, line.split())
+            with self._lock:
+                self._frames.append((stamp_ns * 1e-9, targets[1]))
+
+    def clear(self) -> None:
+        with self._lock:
+            self._frames.clear()
+
+    def frames(self) -> list[tuple[float, int]]:
+        with self._lock:
+            return list(self._frames)
+
+    def silence(self) -> None:
+        """Make the device stop answering for the relay's --silent-s."""
+        self.process.send_signal(signal.SIGUSR1)
+
+    def close(self) -> None:
+        self.process.terminate()
+        self.process.wait(10)
 
 
 def start_driver(tree: Path | None, link: Path, feedback_rate: float,
@@ -125,14 +190,12 @@ def start_driver(tree: Path | None, link: Path, feedback_rate: float,
                             stdout=LOG, stderr=subprocess.STDOUT, preexec_fn=normal_scheduling)
 
 
-def wait_ready(node, publisher, device: Device) -> None:
+def wait_ready(node, publisher, wire) -> None:
     from flipper_interfaces_msgs.msg import FlipperCommand
 
     deadline = time.monotonic() + 30
-    with device.lock:
-        device.device.received.clear()
-    while node.count_subscribers('flipper/command') == 0 or not any(
-            r.frame.command == Command.SET_MULTIPLE_TARGETS for r in device.device.received):
+    wire.clear()
+    while node.count_subscribers('flipper/command') == 0 or not wire.frames():
         publisher.publish(FlipperCommand())
         time.sleep(0.1)
         if time.monotonic() > deadline:
@@ -150,6 +213,13 @@ def main() -> None:
                         help='git ref of the driver to compare with; "" = none')
     parser.add_argument('--realtime', type=int, nargs='+', default=[0],
                         help='realtime_priority values of the new driver (0 = off)')
+    parser.add_argument('--relay', action='store_true',
+                        help='time frames at a relay pty process between the driver and the '
+                             'device (bench/wire_relay.py), which delays the replies')
+    parser.add_argument('--silent-s', type=float, default=0.0,
+                        help='with --relay, also a row per latency in which the device is '
+                             'silent this long, from a quarter into the run; 0 = none')
+    parser.add_argument('--repeat', type=int, default=1, help='runs of each row')
     parser.add_argument('--measure-priority', type=int, default=80,
                         help='SCHED_FIFO priority of this (measuring) process, so that under '
                              '--stress the publisher and the mock are not what is measured; '
@@ -167,11 +237,14 @@ def main() -> None:
     rclpy.init()
     node = rclpy.create_node('latency_bench')
     publisher = node.create_publisher(FlipperCommand, 'flipper/command', 10)
-    print(f'command -> mock frame latency, {args.seconds:g} s per row; driver CPU in % of one '
-          f'core (user + system); baseline = {args.baseline or "none"}; measuring process '
+    probe = 'a relay pty process' if args.relay else 'the mock'
+    print(f'command -> frame latency at {probe}, {args.seconds:g} s per row; driver CPU in % of '
+          f'one core (user + system); baseline = {args.baseline or "none"}; measuring process '
           f'SCHED_FIFO {args.measure_priority if measuring is None else measuring}')
-    print(f'  {"driver":>12} {"stress":>6} {"reply ms":>8} {"fb Hz":>5} {"rate":>5} '
-          f'{"sent":>6} {"lost":>5} {"p50 ms":>7} {"p99 ms":>7} {"max ms":>8} {"cpu %":>6}')
+    print(f'  {"driver":>12} {"stress":>6} {"reply ms":>8} {"silent s":>8} {"fb Hz":>5} '
+          f'{"rate":>5} '
+          f'{"sent":>6} {"lost":>5} {"p50 ms":>7} {"p99 ms":>7} {"max ms":>8} {"cpu %":>6} '
+          f'{"steal %":>7}')
     drivers = [('new', None, prio) for prio in args.realtime]
     try:
         with worktree(args.baseline) as tree:
@@ -191,29 +264,38 @@ def main() -> None:
 
 def run_driver(node, publisher, device: Device, joint, args, name: str, tree, prio: int,
                stress_count: int) -> None:
+    """Each feedback rate and reply latency: a driver (and with --relay a relay) of its own."""
+    silences = [0.0] + ([args.silent_s] if args.relay and args.silent_s else [])
     for feedback in args.feedback_rates:
-        driver = start_driver(tree, device.link, feedback, prio)
-        try:
-            device.device.reply_latency_s = 0.0
-            wait_ready(node, publisher, device)
-            run_rate(publisher, 50.0, 2.0, device.device, device.lock, joint)   # warm-up
-            for latency_ms in args.reply_latency_ms:
-                device.device.reply_latency_s = latency_ms * 1e-3
-                for rate in args.rates:
-                    cpu_start, wall_start = cpu_seconds(driver.pid), time.monotonic()
-                    r = run_rate(publisher, rate, args.seconds, device.device, device.lock,
-                                 joint)
-                    cpu = (cpu_seconds(driver.pid) - cpu_start) / (
-                        time.monotonic() - wall_start) * 100
-                    print(f'  {name:>12} {stress_count:>6} {latency_ms:>8g} {feedback:>5g} '
-                          f'{rate:>5g} {r["sent"]:>6} {r["lost"]:>5} {r["p50"]:>7.3f} '
-                          f'{r["p99"]:>7.3f} {r["max"]:>8.3f} {cpu:>6.1f}', flush=True)
-        finally:
-            driver.send_signal(signal.SIGINT)
+        for latency_ms in args.reply_latency_ms:
+            relay = Relay(device, latency_ms, args.silent_s) if args.relay else None
+            device.device.reply_latency_s = 0.0 if relay else latency_ms * 1e-3
+            wire = relay or device
+            driver = start_driver(tree, relay.link if relay else device.link, feedback, prio)
             try:
-                driver.wait(10)
-            except subprocess.TimeoutExpired:
-                driver.kill()
+                wait_ready(node, publisher, wire)
+                run_rate(publisher, 50.0, 2.0, wire, joint)   # warm-up
+                for rate, silent, _ in itertools.product(args.rates, silences,
+                                                         range(args.repeat)):
+                    cpu_start, steal_start = cpu_seconds(driver.pid), steal_ticks()
+                    wall_start = time.monotonic()
+                    r = run_rate(publisher, rate, args.seconds, wire, joint,
+                                 relay.silence if silent else None)
+                    wall = time.monotonic() - wall_start
+                    cpu = (cpu_seconds(driver.pid) - cpu_start) / wall * 100
+                    steal = (steal_ticks() - steal_start) / TICK / wall / os.cpu_count() * 100
+                    print(f'  {name:>12} {stress_count:>6} {latency_ms:>8g} {silent:>8g} '
+                          f'{feedback:>5g} {rate:>5g} {r["sent"]:>6} {r["lost"]:>5} '
+                          f'{r["p50"]:>7.3f} {r["p99"]:>7.3f} {r["max"]:>8.3f} {cpu:>6.1f} '
+                          f'{steal:>7.1f}', flush=True)
+            finally:
+                driver.send_signal(signal.SIGINT)
+                try:
+                    driver.wait(10)
+                except subprocess.TimeoutExpired:
+                    driver.kill()
+                if relay:
+                    relay.close()
 
 
 if __name__ == '__main__':

@@ -1,5 +1,7 @@
 """The I/O thread over a real pty against the mock Maestro: slow and silent devices."""
 
+import os
+from pathlib import Path
 import threading
 import time
 
@@ -42,11 +44,19 @@ class Bench:
             self.core.activate()
 
     def command(self, swing: float) -> float:
+        """Command as servo_driver's command lane does: written on this thread, else a wake."""
         sent = time.monotonic()
         with self.lock:
             self.core.command((1.0, swing, 1.0, swing), sent)
-        self.io.wake()
+        if not self.io.write_now():
+            self.io.wake()
         return sent
+
+    def io_thread_cpu_s(self) -> float:
+        """CPU seconds (user + system) the I/O thread has used."""
+        native_id = self.io._thread.native_id
+        fields = Path(f'/proc/self/task/{native_id}/stat').read_text().rsplit(')', 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
     def frames(self, command: Command) -> list:
         with self.device_lock:
@@ -120,6 +130,18 @@ def test_commands_are_not_delayed_by_a_slow_or_silent_device(make_bench):
     bench.wait(lambda: bench.core.health(time.monotonic())[0] == Health.ERROR, 2.0,
                'the silent device reported as an error')
     assert bench.core.counters.reply_timeouts >= 5
+
+
+def test_a_silent_device_does_not_make_the_io_thread_spin(make_bench):
+    # While a query waits for its reply timeout (50 ms) the next feedback time (20 ms) passes;
+    # that time was taken as a deadline, and the thread spun until the timeout.
+    bench = make_bench(reply_latency_s=0.002)
+    bench.device.faults.silent = True
+    bench.wait(lambda: bench.core.counters.reply_timeouts >= 2, 2.0, 'two reply timeouts')
+    start = bench.io_thread_cpu_s()
+    time.sleep(1.0)   # a measurement window: the thread's CPU over one silent second
+    assert bench.io_thread_cpu_s() - start < 0.2
+    assert bench.core.counters.reply_timeouts >= 10
 
 
 def test_watchdog_fires_on_time_with_a_silent_device(make_bench):

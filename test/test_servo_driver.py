@@ -463,7 +463,7 @@ def test_a_frozen_driver_is_caught_by_the_maestros_own_serial_timeout(process_ri
 
 
 @pytest.mark.parametrize('rig', [((), ('autostart:=false',))], indirect=True)
-def test_activate_with_a_silent_device_goes_through_on_error_to_unconfigured(rig, capfd):
+def test_activate_with_a_silent_device_goes_through_on_error_then_activates_again(rig, capfd):
     from lifecycle_msgs.msg import State, Transition
     from lifecycle_msgs.srv import ChangeState, GetState
 
@@ -480,6 +480,13 @@ def test_activate_with_a_silent_device_goes_through_on_error_to_unconfigured(rig
     # Written to stderr within the transition (rcutils logs synchronously), so already there.
     logged = capfd.readouterr().err
     assert 'did not answer' in logged and 'error processing' in logged, logged
+    # The device answers again: a new configure and activate takes commands again (the
+    # error's finish had closed the command lane).
+    assert _inject(rig, 'clear').success
+    assert spin_until_future(rig.node, change.call_async(configure), 5.0).success
+    assert spin_until_future(rig.node, change.call_async(activate), 10.0).success
+    rig.hold(1.2, 1.2, 0.0, lambda: rig.near(left_spread_servo=0.6), 10.0,
+             'no command reached the mock after the error and a new activate')
     rig.graph.assert_healthy()
 
 

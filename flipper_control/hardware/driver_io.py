@@ -4,7 +4,9 @@ ros2_control's read/write cycle, in one thread: callbacks only hand the core new
 wake this thread, so a slow or silent device costs the feedback path, never a command.
 Each cycle: apply the core's time rules, write the newest frame if it changed, send the
 feedback queries back to back when due, and wait (select) for replies, a wake-up or the
-next deadline. A new target is written as soon as it arrives, even while replies are due.
+next deadline. A new target is written as soon as it arrives, even while replies are due:
+the command lane writes it itself (write_now), under the port lock this thread holds for
+every port operation but its wait, so a command costs no hand-over to this thread.
 """
 
 from collections.abc import Callable
@@ -47,6 +49,7 @@ class DriverIO:
         self._reply_deadline = 0.0
         self._next_feedback = 0.0
         self.failure: BaseException | None = None
+        self._port_lock = threading.Lock()   # the port and the reply state; never over a wait
 
     # Control from other threads.
     def start(self) -> None:
@@ -62,6 +65,14 @@ class DriverIO:
             os.write(self._wake_write, b'\0')
         except BlockingIOError:
             pass   # a wake-up is already pending
+
+    def write_now(self) -> bool:
+        """Write the newest frame from the caller's thread (a new command); False if none was.
+
+        The caller then wakes this thread (wake), whose cycle applies the core's time rules.
+        """
+        with self._port_lock:
+            return self._running and self.link.is_open and self._write(self.clock())
 
     def stop(self, timeout_s: float = 1.0) -> None:
         self._running = False
@@ -102,28 +113,35 @@ class DriverIO:
             events = self.core.step(now)
         for event in events:   # state changes (e-stop, watchdog): rare, never throttled
             self.log('event', event)
-        if not self.link.is_open:
-            self._reconnect(now)
-            return
-        self._write(now)
-        self._request_feedback(now)
-        self._wait(now)
-
-    def _reconnect(self, now: float) -> None:
-        if self.link.try_reconnect(now):
-            self._reply.clear()
-            self._expected = 0
-            with self.lock:
-                self.core.connected_at(now)
-            self.log('info', f'connected to {self.link.port}')
-        else:
+        with self._port_lock:
+            was_open = self.link.is_open
+            if was_open:
+                self._write(now)
+                self._request_feedback(now)
+            else:
+                reopened = self._reconnect(now)
+        if was_open:
+            self._wait(now)
+        elif not reopened:
             self._sleep_or_wake(RECONNECT_POLL_S)
 
-    def _write(self, now: float) -> None:
+    def _reconnect(self, now: float) -> bool:
+        """Try to reopen the port; return whether it opened (else the caller sleeps)."""
+        if not self.link.try_reconnect(now):
+            return False
+        self._reply.clear()
+        self._expected = 0
+        with self.lock:
+            self.core.connected_at(now)
+        self.log('info', f'connected to {self.link.port}')
+        return True
+
+    def _write(self, now: float) -> bool:
         with self.lock:
             data = self.core.output(now)
         if data:
             self._guarded(self.link.write, data, writing=True)
+        return bool(data)
 
     def _request_feedback(self, now: float) -> None:
         if self._expected and now > self._reply_deadline:
@@ -146,18 +164,23 @@ class DriverIO:
         self._guarded(self.link.write, query, writing=True)
 
     def _wait(self, now: float) -> None:
-        deadlines = [now + CYCLE_S, self._next_feedback]
-        if self._expected:
-            deadlines.append(self._reply_deadline)
-        timeout = max(0.0, min(deadlines) - self.clock())
-        if not self.link.is_open:
+        # While a query is outstanding the next one waits for its reply or its timeout: a
+        # feedback time passed meanwhile is no deadline (it made a silent device a busy loop).
+        due = self._reply_deadline if self._expected else self._next_feedback
+        timeout = max(0.0, min(now + CYCLE_S, due) - self.clock())
+        with self._port_lock:
+            if not self.link.is_open:
+                return
+            port = self.link.fileno()
+        try:
+            ready, _, _ = select.select([self._wake_read, port], [], [], timeout)
+        except (OSError, ValueError):   # the command lane's write failed and closed the port
             return
-        readers = [self._wake_read, self.link.fileno()]
-        ready, _, _ = select.select(readers, [], [], timeout)
         if self._wake_read in ready:
             os.read(self._wake_read, 4096)
-        if self.link.is_open and self.link.fileno() in ready:
-            self._take(self._guarded(self.link.read_available, True) or b'')
+        with self._port_lock:
+            if self.link.is_open and port in ready:
+                self._take(self._guarded(self.link.read_available, True) or b'')
 
     def _take(self, data: bytes) -> None:
         now = self.clock()

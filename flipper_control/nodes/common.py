@@ -123,27 +123,42 @@ def polled_node(node: Node, role: str = 'polled') -> Node:
 
 
 class SubscriptionThread:
-    """One subscription on a side node spun by a thread of its own, off the node's executor.
+    """One subscription on a side node, waited on by a thread of its own with its own wait set.
 
-    The command path (servo_driver): the node's executor rebuilds its wait set from every
-    entity it holds (lifecycle, parameter and e-stop services, timers) at each wake-up, and
-    a command waited behind that; the side node holds this subscription alone. The callback
-    runs on the thread: what it touches must be safe beside the node's executor. An
-    exception in it is logged and the thread spins on (the driver's watchdog stays armed).
+    The command path (servo_driver): an executor rebuilds its wait set from every entity it
+    holds and runs each callback as a task, and a command waited behind that; this thread
+    waits on one subscription and a guard condition (as rclpy.wait_for_message does) and
+    calls back with each message it takes, in order. The callback runs on the thread: what
+    it touches must be safe beside the node's executor. An exception in it is logged and the
+    thread waits on (the driver's watchdog stays armed).
     """
 
     def __init__(self, node: Node, name: str, msg_type, topic: str, callback, qos) -> None:
-        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.impl.implementation_singleton import rclpy_implementation
 
         self._owner, self._callback = node, callback
         self.node = polled_node(node, name)
-        self.node.create_subscription(msg_type, topic, self._guarded, qos)
-        self._executor = SingleThreadedExecutor(context=node.context)
-        self._executor.add_node(self.node)
+        self._subscription = self.node.create_subscription(msg_type, topic, callback, qos)
+        self._wake = self.node.create_guard_condition(lambda: None)
+        self._wait_set = rclpy_implementation.WaitSet(1, 1, 0, 0, 0, 0, node.context.handle)
         self._running = True
-        self._thread = threading.Thread(target=self._spin, name=f'{name}-subscription',
+        self._thread = threading.Thread(target=self._run, name=f'{name}-subscription',
                                         daemon=True)
         self._thread.start()
+
+    def _run(self) -> None:
+        while self._running and self.node.context.ok():
+            try:
+                with self._subscription.handle, self._wake.handle:
+                    self._wait_set.clear_entities()
+                    self._wait_set.add_subscription(self._subscription.handle)
+                    self._wait_set.add_guard_condition(self._wake.handle)
+                    self._wait_set.wait(int(SPIN_PERIOD_S * 1e9))
+                taken = take_all(self._subscription)
+            except (RCLError, RuntimeError):   # the context or the handles went during close
+                return
+            for message, _info in taken:
+                self._guarded(message)
 
     def _guarded(self, message) -> None:
         try:
@@ -152,19 +167,21 @@ class SubscriptionThread:
             self._owner.get_logger().error(f'{type(error).__name__} in a {type(message).__name__} '
                                            f'callback: {error}', throttle_duration_sec=2.0)
 
-    def _spin(self) -> None:
-        while self._running and self.node.context.ok():
-            try:
-                self._executor.spin_once(timeout_sec=SPIN_PERIOD_S)
-            except ExternalShutdownException:
-                return
+    @property
+    def closed(self) -> bool:
+        return not self._running
 
     def close(self) -> None:
-        """Return once the thread has ended (its callback finished); destroy the side node."""
+        """Return once the thread has ended (its callback finished); destroy the side node.
+
+        A second close does nothing (servo_driver finishes on an error and again at exit).
+        """
+        if not self._running:
+            return
         self._running = False
-        self._executor.wake()
+        self._wake.trigger()
         self._thread.join(timeout=TEARDOWN_BOUND_S)
-        self._executor.shutdown(timeout_sec=1.0)
+        self._wait_set.destroy_when_not_in_use()
         self.node.destroy_node()
 
 

@@ -113,10 +113,7 @@ class ServoDriver(LifecycleNode):
         self._failed_calibration: tuple | None = None   # file_stamp at a failed load
         # Twice a second: bringup takes diagnostics as the driver's heartbeat (1 s to stall).
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._diagnostics, clock=self.steady)
-        # Commands on a thread of their own: the executor of this node's many entities is not
-        # on the command path (docs/benchmarks.md, "Executors, round 2").
-        self.commands = SubscriptionThread(self, 'commands', FlipperCommand, 'flipper/command',
-                                           self._on_command, 10)
+        self.commands = self._command_lane()
         self._apply_realtime(self.params.realtime_priority)
         if self.params.autostart:
             self._autostart_timer = self.create_timer(0.01, self._autostart_once,
@@ -220,7 +217,18 @@ class ServoDriver(LifecycleNode):
             require_estop_lock=self.params.require_estop_lock)
 
     # Lifecycle transitions (ros2_control's hardware pattern).
+    def _command_lane(self) -> SubscriptionThread:
+        """Take commands on a thread of their own, which writes each frame itself.
+
+        Neither this node's executor (its many entities) nor the I/O thread is on the command
+        path (docs/benchmarks.md, "The command path at the wire").
+        """
+        return SubscriptionThread(self, 'commands', FlipperCommand, 'flipper/command',
+                                  self._on_command, 10)
+
     def on_configure(self, state: State) -> TransitionCallbackReturn:
+        if self.commands.closed:   # finish() closed it: an error, then a new configure
+            self.commands = self._command_lane()
         link = SerialLink(self.port, self.params.baud)
         calibration_stamp = file_stamp(self.params.calibration_file)
         try:
@@ -346,7 +354,8 @@ class ServoDriver(LifecycleNode):
                                    'in diagnostics); a publisher of another interface version?',
                                    throttle_duration_sec=LOG_THROTTLE_S)
         if outcome == CommandOutcome.ACCEPTED:
-            io.wake()
+            if not io.write_now():   # on this thread: no hand-over to the I/O thread
+                io.wake()
             if clamped:
                 self.get_logger().warn(f'clamped {", ".join(clamped)} to the calibrated range',
                                        throttle_duration_sec=LOG_THROTTLE_S)
