@@ -1,6 +1,7 @@
 """Shared node plumbing: the Jazzy main() form and descriptor helpers."""
 
 from collections.abc import Callable
+import contextlib
 import ctypes
 from dataclasses import fields
 import faulthandler
@@ -116,56 +117,92 @@ def polled_node(node: Node, role: str = 'polled') -> Node:
     entity): at a few hundred messages/s that cost, not the messages, is what a recorder or
     a viewer spends (docs/benchmarks.md). DDS still fills the side node's subscriptions; a
     timer of the node drains them with take_all, one wake-up per period (or a
-    SubscriptionThread spins it).
+    Lane waits on it).
     """
     return Node(f'_{node.get_name()}_{role}', namespace=node.get_namespace(),
                 context=node.context, start_parameter_services=False, enable_rosout=False)
 
 
-class SubscriptionThread:
-    """One subscription on a side node, waited on by a thread of its own with its own wait set.
+class Lane:
+    """Subscriptions and timers on a side node, waited on by a thread with its own wait set.
 
-    The command path (servo_driver): an executor rebuilds its wait set from every entity it
-    holds and runs each callback as a task, and a command waited behind that; this thread
-    waits on one subscription and a guard condition (as rclpy.wait_for_message does) and
-    calls back with each message it takes, in order. The callback runs on the thread: what
-    it touches must be safe beside the node's executor. An exception in it is logged and the
-    thread waits on (the driver's watchdog stays armed).
+    For the paths that must not wait behind a node's executor, which rebuilds its wait set
+    from every entity it holds (services, parameters, actions) and runs each callback as a
+    task: servo_driver's commands, gait_phase's control tick. The thread waits on this
+    lane's entities and a guard condition only, as rclpy.wait_for_message does, and calls
+    back in order. Callbacks run on the thread: what they touch must be safe beside the
+    node's executor. An exception in one is logged and the lane goes on (the driver's
+    watchdog stays armed). Add entities, then start(); close() ends it.
     """
 
-    def __init__(self, node: Node, name: str, msg_type, topic: str, callback, qos) -> None:
-        from rclpy.impl.implementation_singleton import rclpy_implementation
-
-        self._owner, self._callback = node, callback
+    def __init__(self, node: Node, name: str) -> None:
+        self._owner, self._name = node, name
         self.node = polled_node(node, name)
-        self._subscription = self.node.create_subscription(msg_type, topic, callback, qos)
         self._wake = self.node.create_guard_condition(lambda: None)
-        self._wait_set = rclpy_implementation.WaitSet(1, 1, 0, 0, 0, 0, node.context.handle)
+        self._subscriptions: list[tuple[object, Callable]] = []
+        self._timers: list[tuple[object, Callable]] = []
+        self._running = False
+        self._thread: threading.Thread | None = None
+
+    def subscribe(self, msg_type, topic: str, callback: Callable, qos) -> None:
+        subscription = self.node.create_subscription(msg_type, topic, callback, qos)
+        self._subscriptions.append((subscription, callback))
+
+    def timer(self, period_s: float, callback: Callable, clock=None) -> None:
+        """Add a timer, on the owner's clock by default (so sim time follows the node)."""
+        timer = self.node.create_timer(period_s, callback,
+                                       clock=clock or self._owner.get_clock())
+        self._timers.append((timer, callback))
+
+    def start(self) -> 'Lane':
         self._running = True
-        self._thread = threading.Thread(target=self._run, name=f'{name}-subscription',
-                                        daemon=True)
+        self._thread = threading.Thread(target=self._run, name=f'{self._name}-lane', daemon=True)
         self._thread.start()
+        return self
 
     def _run(self) -> None:
+        from rclpy.impl.implementation_singleton import rclpy_implementation
+
+        wait_set = rclpy_implementation.WaitSet(len(self._subscriptions), 1, len(self._timers),
+                                                0, 0, 0, self.node.context.handle)
+        handles = [entity.handle for entity, _ in (*self._subscriptions, *self._timers)]
         while self._running and self.node.context.ok():
             try:
-                with self._subscription.handle, self._wake.handle:
-                    self._wait_set.clear_entities()
-                    self._wait_set.add_subscription(self._subscription.handle)
-                    self._wait_set.add_guard_condition(self._wake.handle)
-                    self._wait_set.wait(int(SPIN_PERIOD_S * 1e9))
-                taken = take_all(self._subscription)
+                ready = self._wait(wait_set, handles)
             except (RCLError, RuntimeError):   # the context or the handles went during close
-                return
-            for message, _info in taken:
-                self._guarded(message)
+                break
+            for callback, argument in ready:
+                self._guarded(callback, argument)
+        wait_set.destroy_when_not_in_use()
 
-    def _guarded(self, message) -> None:
+    def _wait(self, wait_set, handles) -> list[tuple[Callable, tuple]]:
+        """Wait once; return the callbacks due, with their arguments, in order."""
+        with contextlib.ExitStack() as held:
+            for handle in (*handles, self._wake.handle):
+                held.enter_context(handle)
+            wait_set.clear_entities()
+            for subscription, _ in self._subscriptions:
+                wait_set.add_subscription(subscription.handle)
+            for timer, _ in self._timers:
+                wait_set.add_timer(timer.handle)
+            wait_set.add_guard_condition(self._wake.handle)
+            wait_set.wait(int(SPIN_PERIOD_S * 1e9))
+            ready = []
+            for index, (timer, callback) in enumerate(self._timers):
+                if wait_set.is_ready('timer', index) and timer.handle.is_timer_ready():
+                    timer.handle.call_timer()
+                    ready.append((callback, ()))
+        for subscription, callback in self._subscriptions:
+            ready += [(callback, (message,)) for message, _info in take_all(subscription)]
+        return ready
+
+    def _guarded(self, callback: Callable, argument: tuple) -> None:
         try:
-            self._callback(message)
+            callback(*argument)
         except Exception as error:   # noqa: BLE001 - a bad message must not end the lane
-            self._owner.get_logger().error(f'{type(error).__name__} in a {type(message).__name__} '
-                                           f'callback: {error}', throttle_duration_sec=2.0)
+            self._owner.get_logger().error(
+                f'{type(error).__name__} in the {self._name} lane: {error}',
+                throttle_duration_sec=2.0)
 
     @property
     def closed(self) -> bool:
@@ -180,8 +217,8 @@ class SubscriptionThread:
             return
         self._running = False
         self._wake.trigger()
-        self._thread.join(timeout=TEARDOWN_BOUND_S)
-        self._wait_set.destroy_when_not_in_use()
+        if self._thread is not None:
+            self._thread.join(timeout=TEARDOWN_BOUND_S)
         self.node.destroy_node()
 
 

@@ -4,6 +4,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 import math
 import sys
+import threading
 import time
 
 from geometry_msgs.msg import Twist, Vector3Stamped
@@ -37,6 +38,7 @@ from flipper_control.nodes.common import (
     describe,
     ESTOP_STATE_TOPIC,
     GEOMETRY_OVERLAY_HELP,
+    Lane,
     LATCHED_QOS,
     read_parameters,
     refuse_sim_time_change,
@@ -116,7 +118,10 @@ class GaitPhase(Node):
         # stick (or a queued message) must not restart motion after the reset.
         self.cmd_vel_armed = True
         self.rejected_inputs = 0   # cmd_vel / water_current that made no valid gait
-        self._wakeup = Future()
+        # The machine is stepped on the control lane and changed by the executor's callbacks.
+        self.lock = threading.RLock()
+        self._wakeup = Future()   # the Swim goal's coroutine awaits it (_wake_goal)
+        self._goal_events = 0
         # The stroke model takes ~0.1 s: never on the control timer's thread of work.
         self._predictor = ThreadPoolExecutor(max_workers=1)
         self._twist_map = self._predictor.submit(TwistMap.build, self.geometry, self.requested,
@@ -138,14 +143,18 @@ class GaitPhase(Node):
             self, Swim, 'flipper/swim', execute_callback=self._execute_swim,
             goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
             result_timeout=SWIM_RESULT_KEPT_S)
-        self.create_timer(1.0 / self.params.rate, self._tick)
-        self.create_timer(1.0 / self.params.state_rate, self._publish_state)
         self._last_output = None
+        # The tick and the state on a lane of their own: the executor of the services, the
+        # Swim action and the parameters is not woken at every tick (docs/benchmarks.md).
+        self.control = Lane(self, 'control')
+        self.control.timer(1.0 / self.params.rate, self._tick)
+        self.control.timer(1.0 / self.params.state_rate, self._publish_state)
         self._swim_feedback = self.resolve_topic_name('flipper/swim') + '/_action/feedback'
         self._client_missing_since: float | None = None
         self.goal_client_gone = False
         self.create_timer(CLIENT_CHECK_PERIOD_S, self._check_goal_client,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.control.start()
 
     def destroy_node(self) -> None:
         """Destroy the Swim action server and the predictor's thread with the node.
@@ -154,6 +163,7 @@ class GaitPhase(Node):
         keeps the rcl node alive with its /rosout registration until then (servo_driver's
         lifecycle state machine did the same).
         """
+        self.control.close()
         self.swim_server.destroy()
         self._predictor.shutdown(wait=False, cancel_futures=True)
         super().destroy_node()
@@ -198,19 +208,20 @@ class GaitPhase(Node):
 
         strokes None steers: a running swim (a Swim goal's too) keeps its stroke bound.
         """
-        if gait.mode == MODE_STOP and not gait.preset:   # a stop needs no valid swim fields
-            self.machine.request_stop(self.now())
-            return self.machine.gait.with_values(mode=MODE_STOP)
-        self.machine.check_allowed(gait)
-        applied = self._limited(resolve(gait, self.presets))
-        if applied.mode != MODE_STOP:
-            self.requested = applied
-        in_force, self.water_note = adapt_to_current(applied, self.water_speed, self.geometry,
-                                                     self.limits)
-        if self.water_note:
-            self.get_logger().warn(self.water_note)
-        self.machine.set_gait(in_force, self.now(), strokes)
-        return in_force
+        with self.lock:
+            if gait.mode == MODE_STOP and not gait.preset:   # a stop needs no valid swim fields
+                self.machine.request_stop(self.now())
+                return self.machine.gait.with_values(mode=MODE_STOP)
+            self.machine.check_allowed(gait)
+            applied = self._limited(resolve(gait, self.presets))
+            if applied.mode != MODE_STOP:
+                self.requested = applied
+            in_force, self.water_note = adapt_to_current(applied, self.water_speed,
+                                                         self.geometry, self.limits)
+            if self.water_note:
+                self.get_logger().warn(self.water_note)
+            self.machine.set_gait(in_force, self.now(), strokes)
+            return in_force
 
     # Operator interfaces.
     def _on_set_gait(self, request: SetGait.Request,
@@ -238,7 +249,8 @@ class GaitPhase(Node):
         return response
 
     def _on_stop(self, request, response: Trigger.Response) -> Trigger.Response:
-        self.machine.request_stop(self.now())
+        with self.lock:
+            self.machine.request_stop(self.now())
         response.success, response.message = True, 'stopping at the next safe point, then parking'
         return response
 
@@ -285,14 +297,17 @@ class GaitPhase(Node):
 
     def _on_estop_state(self, message: Bool) -> None:
         """Stop at once on an e-stop; after the reset stay idle (ISO 13850: no restart)."""
-        if message.data == self.machine.estopped:
+        with self.lock:
+            self._take_estop_state(message.data)
+
+    def _take_estop_state(self, engaged: bool) -> None:
+        if engaged == self.machine.estopped:
             return
-        if message.data:
+        if engaged:
             self.estops += 1
             self.cmd_vel_armed = False
             self.machine.estop()
-            if not self._wakeup.done():   # the Swim goal aborts
-                self._wakeup.set_result(True)
+            self._wake_goal()   # it aborts
             self.get_logger().error('e-stop engaged: gait stopped; after reset_estop it stays '
                                     'idle until a new start or goal')
         else:
@@ -308,7 +323,20 @@ class GaitPhase(Node):
             self.get_logger().warn(f'{source} rejected ({self.rejected_inputs} so far): {error}',
                                    throttle_duration_sec=2.0)
 
-    # Swim action: the coroutine waits on a future the control timer completes.
+    # Swim action: the coroutine waits on a future the control lane completes.
+    def _wake_goal(self) -> None:
+        """Wake the Swim goal's coroutine (the lock held); it reads the machine when it runs.
+
+        Counted, so that a change while the coroutine is busy is not lost; the executor is
+        woken, as the lane's tick is not one of its own.
+        """
+        self._goal_events += 1
+        if not self._wakeup.done():
+            self._wakeup.set_result(True)
+        executor = self.executor
+        if executor is not None:
+            executor.wake()
+
     @staticmethod
     def _goal_gait(goal: Swim.Goal) -> Gait:
         """Return the gait of a Swim goal: always a swim, whatever mode its params carry."""
@@ -340,43 +368,56 @@ class GaitPhase(Node):
             return result
         prediction = self._predictor.submit(predict_swim, self.geometry, gait,
                                             _predicted_strokes(gait, goal.strokes))
-        cancelling = False
+        cancelling, seen = False, self._goal_events
         while True:
-            self._wakeup = Future() if self._wakeup.done() else self._wakeup
-            await self._wakeup
-            done = self.machine.strokes_done
-            predicted = prediction.result().distance_after(done) if prediction.done() else 0.0
-            result.strokes_completed, result.predicted_distance = done, predicted
-            if self.active_goal is not goal_handle:
-                result.message = 'preempted by a newer goal'
-                goal_handle.abort()
-                return result
-            if self.estops != estops_before:
-                self.active_goal = None
-                result.message = f'aborted: e-stop engaged after {done} strokes'
-                goal_handle.abort()
-                return result
-            if (goal_handle.is_cancel_requested or self.goal_client_gone) and not cancelling:
-                cancelling = True
-                self.machine.request_stop(self.now())
-            goal_handle.publish_feedback(Swim.Feedback(
-                stroke=self.machine.stroke, phase=self.machine.phase,
-                predicted_distance=result.predicted_distance))
-            if self.machine.phase == Phase.IDLE:
-                self.active_goal = None
-                if self.goal_client_gone:
-                    self.goal_client_gone = False
-                    result.message = (f'aborted: its client left (no subscriber on the Swim '
-                                      f'feedback for {SWIM_CLIENT_GONE_S:g} s); parked at a '
-                                      'safe point')
-                    goal_handle.abort()
-                elif cancelling:
-                    result.message = 'cancelled: parked at a safe point'
-                    goal_handle.canceled()
-                else:
-                    result.message = f'{done} strokes done'
-                    goal_handle.succeed()
-                return result
+            with self.lock:
+                if self._goal_events == seen:
+                    self._wakeup = Future()
+                wakeup = self._wakeup
+            await wakeup
+            with self.lock:
+                seen = self._goal_events
+                outcome, cancelling = self._follow_goal(goal_handle, result, prediction,
+                                                        estops_before, cancelling)
+            if outcome is not None:
+                return outcome
+
+    def _follow_goal(self, goal_handle, result: Swim.Result, prediction, estops_before: int,
+                     cancelling: bool) -> tuple[Swim.Result | None, bool]:
+        """One wake-up of a Swim goal (the lock held): (its result if it ended, cancelling)."""
+        done = self.machine.strokes_done
+        predicted = prediction.result().distance_after(done) if prediction.done() else 0.0
+        result.strokes_completed, result.predicted_distance = done, predicted
+        if self.active_goal is not goal_handle:
+            result.message = 'preempted by a newer goal'
+            goal_handle.abort()
+            return result, cancelling
+        if self.estops != estops_before:
+            self.active_goal = None
+            result.message = f'aborted: e-stop engaged after {done} strokes'
+            goal_handle.abort()
+            return result, cancelling
+        if (goal_handle.is_cancel_requested or self.goal_client_gone) and not cancelling:
+            cancelling = True
+            self.machine.request_stop(self.now())
+        goal_handle.publish_feedback(Swim.Feedback(
+            stroke=self.machine.stroke, phase=self.machine.phase,
+            predicted_distance=result.predicted_distance))
+        if self.machine.phase != Phase.IDLE:
+            return None, cancelling
+        self.active_goal = None
+        if self.goal_client_gone:
+            self.goal_client_gone = False
+            result.message = (f'aborted: its client left (no subscriber on the Swim feedback '
+                              f'for {SWIM_CLIENT_GONE_S:g} s); parked at a safe point')
+            goal_handle.abort()
+        elif cancelling:
+            result.message = 'cancelled: parked at a safe point'
+            goal_handle.canceled()
+        else:
+            result.message = f'{done} strokes done'
+            goal_handle.succeed()
+        return result, cancelling
 
     def _check_goal_client(self) -> None:
         """Stop a Swim goal whose client has left the graph (see SWIM_CLIENT_GONE_S)."""
@@ -391,12 +432,17 @@ class GaitPhase(Node):
             self.goal_client_gone = True
             self.get_logger().warn(f"the Swim goal's client left (no feedback subscriber for "
                                    f'{SWIM_CLIENT_GONE_S:g} s): parking at a safe point')
-            if not self._wakeup.done():
-                self._wakeup.set_result(True)
+            with self.lock:
+                self._wake_goal()
 
     # Control loop.
     def _tick(self) -> None:
-        output = self.machine.step(self.now())
+        """On the control lane: step the machine, publish the command, wake a Swim goal."""
+        with self.lock:
+            output = self.machine.step(self.now())
+            if output.phase_changed or (self.active_goal is not None
+                                        and self.active_goal.is_cancel_requested):
+                self._wake_goal()
         message = FlipperCommand(phase=output.phase, stroke=output.stroke,
                                  left=side_to_msg(output.left), right=side_to_msg(output.right))
         message.header.stamp = self.get_clock().now().to_msg()
@@ -406,11 +452,6 @@ class GaitPhase(Node):
         if output.phase_changed:
             self.get_logger().info(f'stroke {output.stroke}: {Phase(output.phase).name}')
             self._publish_state()
-            if not self._wakeup.done():
-                self._wakeup.set_result(True)
-        elif self.active_goal is not None and self.active_goal.is_cancel_requested \
-                and not self._wakeup.done():
-            self._wakeup.set_result(True)
 
     def _publish_state(self) -> None:
         output = self._last_output

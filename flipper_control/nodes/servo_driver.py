@@ -40,13 +40,13 @@ from flipper_control.nodes.common import (
     ESTOP_REQUEST_TOPIC,
     ESTOP_SERVICE_QOS,
     ESTOP_STATE_TOPIC,
+    Lane,
     LATCHED_QOS,
     port_or_mock_link,
     read_parameters,
     refuse_sim_time_change,
     robot_frame,
     run_node,
-    SubscriptionThread,
 )
 from flipper_control.robot.description import BASE_FRAME
 from flipper_control.yaml_file import config_dir
@@ -217,14 +217,15 @@ class ServoDriver(LifecycleNode):
             require_estop_lock=self.params.require_estop_lock)
 
     # Lifecycle transitions (ros2_control's hardware pattern).
-    def _command_lane(self) -> SubscriptionThread:
+    def _command_lane(self) -> Lane:
         """Take commands on a thread of their own, which writes each frame itself.
 
         Neither this node's executor (its many entities) nor the I/O thread is on the command
         path (docs/benchmarks.md, "The command path at the wire").
         """
-        return SubscriptionThread(self, 'commands', FlipperCommand, 'flipper/command',
-                                  self._on_command, 10)
+        lane = Lane(self, 'commands')
+        lane.subscribe(FlipperCommand, 'flipper/command', self._on_command, 10)
+        return lane.start()
 
     def on_configure(self, state: State) -> TransitionCallbackReturn:
         if self.commands.closed:   # finish() closed it: an error, then a new configure
