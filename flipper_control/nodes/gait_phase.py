@@ -370,11 +370,12 @@ class GaitPhase(Node):
                                             _predicted_strokes(gait, goal.strokes))
         cancelling, seen = False, self._goal_events
         while True:
-            with self.lock:
-                if self._goal_events == seen:
+            with self.lock:   # shared with a goal this one preempts, so never replaced pending
+                if self._goal_events == seen and self._wakeup.done():
                     self._wakeup = Future()
-                wakeup = self._wakeup
-            await wakeup
+                wakeup = self._wakeup if self._goal_events == seen else None
+            if wakeup is not None:   # else a change came while this one was busy
+                await wakeup
             with self.lock:
                 seen = self._goal_events
                 outcome, cancelling = self._follow_goal(goal_handle, result, prediction,
