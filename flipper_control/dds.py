@@ -21,13 +21,17 @@ LOCALHOST_TRANSPORT_ID = 'flipper_control_udpv4'
 # a profile to match them.
 CHOSEN_PROFILE = 'FLIPPER_CONTROL_DDS_PROFILE'
 PROFILE_VARIABLES = {'FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE'}
+PUBLICATION_MODE = 'RMW_FASTRTPS_PUBLICATION_MODE'
+# The publication mode configure_dds chose, so that a child that inherits it may choose its
+# own (a node that publishes off the control path takes SYNCHRONOUS) where a user's stays.
+CHOSEN_PUBLICATION_MODE = 'FLIPPER_CONTROL_PUBLICATION_MODE'
 
 
 class DiscoveryError(ValueError):
     """A discovery setting rmw would refuse with a traceback (a peer that does not resolve)."""
 
 
-def configure_dds(environ: dict = os.environ) -> None:
+def configure_dds(environ: dict = os.environ, synchronous_publication: bool = False) -> None:
     """Set Fast DDS up for this process unless the user already did (another RMW: nothing).
 
     Our profile (config/fastdds_profile.xml): announce every 0.5 s, so a tool that joins
@@ -36,8 +40,12 @@ def configure_dds(environ: dict = os.environ) -> None:
     starting and matching (1 watchdog trip in 2 of 4 demo runs; with UDPv4 only, 0 in 4).
     Asynchronous publication: Jazzy's default, synchronous, blocked gait_phase's publish up
     to 0.32 s while a participant joined (bench/churn.py: 3 watchdog trips in 2 min of
-    operators joining; asynchronous: 1, largest gap 0.11 s, wire latency no worse). Figures:
-    docs/benchmarks.md. Raises DiscoveryError for a static peer that does not resolve.
+    operators joining; asynchronous: 1, largest gap 0.11 s, wire latency no worse). But it
+    costs the publisher a hand-over to Fast DDS's sending thread per message and reader
+    (bench/reader_cost.py: 12.4 against 4.7 % of a core for 100 messages/s to 3 readers), so a
+    process whose publishing is off the control path (synchronous_publication: the
+    estimator, the mock, ...) publishes synchronously. Figures: docs/benchmarks.md. Raises
+    DiscoveryError for a static peer that does not resolve.
     """
     from flipper_control.yaml_file import package_share
 
@@ -50,7 +58,8 @@ def configure_dds(environ: dict = os.environ) -> None:
     if ours and environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') == 'SYSTEM_DEFAULT':
         return   # inherited whole from one of our processes
     profile = package_share() / 'config' / FASTDDS_PROFILE
-    environ.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'ASYNCHRONOUS')
+    _choose_publication_mode(environ, 'SYNCHRONOUS' if synchronous_publication
+                             else 'ASYNCHRONOUS')
     peers = _localhost_static_peers(environ)
     if peers is None:
         environ.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
@@ -64,6 +73,14 @@ def configure_dds(environ: dict = os.environ) -> None:
         except OSError:   # no writable temporary folder: rmw's own LOCALHOST, as before
             pass
     environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = environ[CHOSEN_PROFILE] = str(profile)
+
+
+def _choose_publication_mode(environ: dict, mode: str) -> None:
+    """Set the publication mode unless the user set one (ours, inherited, may be changed)."""
+    current = environ.get(PUBLICATION_MODE)
+    if current is not None and current != environ.get(CHOSEN_PUBLICATION_MODE):
+        return
+    environ[PUBLICATION_MODE] = environ[CHOSEN_PUBLICATION_MODE] = mode
 
 
 def _localhost_static_peers(environ: dict) -> list[str] | None:

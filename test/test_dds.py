@@ -36,6 +36,35 @@ def test_a_users_own_profile_or_another_rmw_is_left_alone(user):
 
 
 @pytest.mark.unit
+def test_a_process_off_the_control_path_publishes_synchronously_even_under_bringup():
+    bringup = {}
+    configure_dds(bringup)   # bringup, then a child that inherits what it chose
+    estimator = dict(bringup)
+    configure_dds(estimator, synchronous_publication=True)
+    assert estimator['RMW_FASTRTPS_PUBLICATION_MODE'] == 'SYNCHRONOUS'
+    driver = dict(estimator)   # inherited from a synchronous parent: ours still, so changed
+    configure_dds(driver)
+    assert driver['RMW_FASTRTPS_PUBLICATION_MODE'] == 'ASYNCHRONOUS'
+
+
+@pytest.mark.unit
+def test_a_users_publication_mode_is_kept_for_every_node():
+    user = {'RMW_FASTRTPS_PUBLICATION_MODE': 'ASYNCHRONOUS'}   # no marker: not ours
+    configure_dds(user, synchronous_publication=True)
+    assert user['RMW_FASTRTPS_PUBLICATION_MODE'] == 'ASYNCHRONOUS'
+
+
+@pytest.mark.unit
+def test_only_nodes_off_the_control_path_publish_synchronously():
+    from flipper_control.nodes import node_class
+
+    synchronous = {name for name in ('servo_driver', 'gait_phase', 'estimator', 'recorder',
+                                     'mock_hardware', 'state_publisher', 'foxglove_server')
+                   if getattr(node_class(name), 'SYNCHRONOUS_PUBLICATION', False)}
+    assert synchronous == {'estimator', 'recorder', 'mock_hardware', 'state_publisher'}
+
+
+@pytest.mark.unit
 def test_a_users_profile_replacing_ours_in_a_child_is_left_alone():
     environ = {}
     configure_dds(environ)

@@ -387,18 +387,21 @@ class _SignalWake:
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Spin a node in the Jazzy form; a bad configuration exits 2 with one line."""
-    return run_nodes(lambda built: built.append(factory()), args)
+    return run_nodes(lambda built: built.append(factory()), args, [factory])
 
 
-def run_nodes(build: Callable[[list[Node]], None], args: list[str] | None = None) -> int:
+def run_nodes(build: Callable[[list[Node]], None], args: list[str] | None = None,
+              classes: list[type] = ()) -> int:
     """Spin nodes on one executor (a node process, or flipper_container's composed set).
 
     build appends them to the list in start order, so the ones built before a failure
     are still finished; they stop in reverse (the driver, built first, parks last). A bad
-    configuration exits 2 with one line.
+    configuration exits 2 with one line. The process publishes synchronously if every
+    class of `classes` says SYNCHRONOUS_PUBLICATION (dds.configure_dds).
     """
     try:
-        configure_dds()
+        configure_dds(synchronous_publication=bool(classes) and all(
+            getattr(kind, 'SYNCHRONOUS_PUBLICATION', False) for kind in classes))
         check_params_files(sys.argv if args is None else args)
     except (ConfigurationError, DiscoveryError) as error:
         print(f'error: {error}', file=sys.stderr)

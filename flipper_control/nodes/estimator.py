@@ -53,6 +53,7 @@ class EstimatorParameters:
 
 class Estimator(Node):
     EVENTS_EXECUTOR = True   # consumes on a take timer; each estimate stamped as its input
+    SYNCHRONOUS_PUBLICATION = True   # off the control path (dds.configure_dds)
 
     def __init__(self, node_name: str = 'estimator', **kwargs) -> None:
         super().__init__(node_name, **kwargs)

@@ -75,6 +75,7 @@ class MockParameters:
 
 class MockHardware(Node):
     EVENTS_EXECUTOR = True   # each step stamped when its shafts are sampled
+    SYNCHRONOUS_PUBLICATION = True   # off the control path (dds.configure_dds)
 
     def __init__(self, node_name: str = 'mock_hardware', **kwargs) -> None:
         super().__init__(node_name, **kwargs)

@@ -47,6 +47,7 @@ class RecorderParameters:
 
 class Recorder(Node):
     EVENTS_EXECUTOR = True   # consumes on a take timer; log time is the DDS arrival time
+    SYNCHRONOUS_PUBLICATION = True   # off the control path (dds.configure_dds)
 
     def __init__(self, node_name: str = 'recorder', **kwargs) -> None:
         super().__init__(node_name, **kwargs)

@@ -55,6 +55,7 @@ class StatePublisherParameters:
 
 class StatePublisher(Node):
     EVENTS_EXECUTOR = True   # consumes joint_states on a take timer
+    SYNCHRONOUS_PUBLICATION = True   # off the control path (dds.configure_dds)
 
     def __init__(self, node_name: str = 'state_publisher', **kwargs) -> None:
         super().__init__(node_name, **kwargs)

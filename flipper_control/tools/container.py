@@ -37,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     def build(built: list) -> None:
         for name in names:
             built.append(node_class(name)())
-    return run_nodes(build, [CONTAINER, *ros_args])
+    return run_nodes(build, [CONTAINER, *ros_args], [node_class(name) for name in names])
 
 
 if __name__ == '__main__':
