@@ -7,6 +7,7 @@ import math
 import shutil
 
 from action_msgs.msg import GoalStatus
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Twist, Vector3, Vector3Stamped
 import pytest
 from ros_helpers import (
@@ -316,6 +317,32 @@ def test_use_sim_time_cannot_be_switched_at_run_time(swimmer, node):
     assert not result.successful and 'fixed at start' in result.reason
     count = len(swimmer.states)
     spin_until(swimmer.node, lambda: len(swimmer.states) > count + 3, 5.0, 'gait_state on time')
+
+
+def test_a_gait_on_sim_time_ticks_with_the_clock_not_the_wall(graph, probe, node_set):
+    # The tick runs on the gait's control lane, on the node's clock: 1 s of /clock in
+    # 0.2 s of wall time is 50 commands at 50 Hz, stamped on the clock (a wall-clock
+    # timer would give about 10).
+    import time
+
+    from rosgraph_msgs.msg import Clock
+
+    graph.start('gait_phase', '-p', 'use_sim_time:=true', namespace='/sim_gait')
+    stamps = []
+    probe.create_subscription(FlipperCommand, '/sim_gait/flipper/command', lambda m: stamps.append(
+        m.header.stamp.sec + m.header.stamp.nanosec * 1e-9), 200)
+    clock = probe.create_publisher(Clock, '/clock', 10)
+    spin_until(probe, lambda: clock.get_subscription_count() >= 1, 10.0, 'the gait on /clock')
+    start_s, step_ns = 100, 10_000_000
+    for step in range(101):   # 100.00 .. 101.00 s, 10 ms a step, 2 ms of wall time apart
+        now = start_s * 1_000_000_000 + step * step_ns
+        clock.publish(Clock(clock=Time(sec=now // 1_000_000_000, nanosec=now % 1_000_000_000)))
+        time.sleep(0.002)   # pacing the clock, not a wait for an outcome
+    spin_until(probe, lambda: len([s for s in stamps if s >= start_s + 0.9]) >= 4, 5.0,
+               'the commands of the last 0.1 s of /clock')
+    in_window = [s for s in stamps if start_s <= s <= start_s + 1.0]
+    assert 45 <= len(in_window) <= 51, stamps
+    assert all(s <= start_s + 1.0 for s in stamps), 'a command stamped past the clock'
 
 
 def _ctl(*args: str):
