@@ -170,7 +170,7 @@ def test_a_dead_recorder_is_said_and_a_stalled_node_stops_the_set(ros_node, tmp_
     finally:
         process.stop()
     assert code == 1
-    assert 'bringup: gait_phase stalled: nothing on flipper/gait_state, flipper/command for 1.' \
+    assert 'bringup: gait_phase stalled: nothing on flipper/gait_state for 1.' \
         in process.output(), process.output()
     assert noticed < 4.0   # 1 s to notice, then the ordered stop (the stopped node is killed)
 

@@ -327,14 +327,14 @@ class GaitPhase(Node):
     def _wake_goal(self) -> None:
         """Wake the Swim goal's coroutine (the lock held); it reads the machine when it runs.
 
-        Counted, so that a change while the coroutine is busy is not lost; the executor is
-        woken, as the lane's tick is not one of its own.
+        Counted, so that a change while the coroutine is busy is not lost. With a goal
+        running, the executor is woken: the lane's tick is not one of its entities.
         """
         self._goal_events += 1
         if not self._wakeup.done():
             self._wakeup.set_result(True)
         executor = self.executor
-        if executor is not None:
+        if executor is not None and self.active_goal is not None:
             executor.wake()
 
     @staticmethod

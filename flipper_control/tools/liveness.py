@@ -14,14 +14,18 @@ from sensor_msgs.msg import JointState
 
 from flipper_control.namespace import driver_status_name
 from flipper_control.nodes.common import take_all
-from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate, GaitState
+from flipper_interfaces_msgs.msg import FlipperEstimate, GaitState
 
 # Node name -> topics it publishes at >= 2 Hz in every state (docs/operating.md); relative
-# names resolve in the robot's namespace. The driver's own status on /diagnostics counts too.
+# names resolve in the robot's namespace; the driver's own status on /diagnostics, and its
+# joint_states from the I/O thread in case its executor lags (2 Hz against a 1 s timeout).
+# Not the gait's flipper/command: its gait_state (10 Hz) comes from the same lane, and a
+# reader of that 50 Hz topic costs the gait (asynchronous publication, the control path)
+# about 0.2 ms a message (bench/reader_cost.py).
 HEARTBEATS = {
     'mock_hardware': (('mock/joint_states', JointState),),
     'servo_driver': (('/diagnostics', DiagnosticArray), ('joint_states', JointState)),
-    'gait_phase': (('flipper/gait_state', GaitState), ('flipper/command', FlipperCommand)),
+    'gait_phase': (('flipper/gait_state', GaitState),),
     'estimator': (('flipper/estimate', FlipperEstimate),),
 }
 DEFAULT_STALL_TIMEOUT_S = 1.0
