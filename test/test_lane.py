@@ -1,0 +1,59 @@
+"""nodes/common.Lane: the driver's command path and the gait's tick, off the executor.
+
+In this process (the rig, test/inprocess.py): a lane on a probe node of its own, with DDS.
+"""
+
+import threading
+
+import pytest
+from ros_helpers import spin_until
+from std_msgs.msg import Float64
+
+from flipper_control.nodes.common import Lane
+
+pytestmark = [pytest.mark.system, pytest.mark.beside]
+
+
+@pytest.fixture
+def owner(graph, probe):
+    node = graph.new_probe('lane_owner')
+    yield node
+    graph._unspin(node)
+    node.destroy_node()
+
+
+def test_a_callback_that_raises_is_logged_and_the_lane_takes_the_next_message(owner, probe,
+                                                                             capfd):
+    taken, threads = [], set()
+
+    def take(message: Float64) -> None:
+        threads.add(threading.current_thread().name)
+        if message.data < 0:
+            raise ValueError('negative on purpose')
+        taken.append(message.data)
+
+    lane = Lane(owner, 'test')
+    lane.subscribe(Float64, 'lane_test', take, 10)
+    lane.start()
+    try:
+        publisher = probe.create_publisher(Float64, 'lane_test', 10)
+        spin_until(probe, lambda: publisher.get_subscription_count() >= 1, 10.0, 'the lane')
+        for value in (1.0, -1.0, 2.0):
+            publisher.publish(Float64(data=value))
+        spin_until(probe, lambda: taken == [1.0, 2.0], 5.0, 'both good messages, in order')
+    finally:
+        lane.close()
+    assert threads == {'test-lane'}   # on the lane's own thread, not an executor's
+    assert 'ValueError in the test lane: negative on purpose' in capfd.readouterr().err
+    lane.close()   # a second close does nothing (servo_driver finishes twice on an error)
+    assert lane.closed
+
+
+def test_a_lane_timer_ticks_on_its_thread_and_close_ends_the_thread(owner, probe):
+    ticks = []
+    lane = Lane(owner, 'ticks')
+    lane.timer(0.01, lambda: ticks.append(1))
+    lane.start()
+    spin_until(probe, lambda: len(ticks) >= 5, 5.0, 'five ticks at 100 Hz')
+    lane.close()   # returns once the thread has ended: no tick can follow
+    assert not lane._thread.is_alive()
