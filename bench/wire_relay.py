@@ -90,7 +90,8 @@ def relay(device: serial.Serial, master: int, delay_s: float, silent_s: float,
     signal.signal(signal.SIGUSR1, lambda *_: silent_until.__setitem__(
         0, time.monotonic() + silent_s))
     stopping = []
-    signal.signal(signal.SIGTERM, lambda *_: stopping.append(True))
+    for number in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(number, lambda *_: stopping.append(True))
     while not stopping:
         now = time.monotonic()
         while pending and pending[0][0] <= now:
@@ -127,8 +128,15 @@ def main() -> None:
                         help='how long the device stays silent after a SIGUSR1')
     parser.add_argument('--crc', action='store_true', help='frames end with a CRC-7 byte')
     args = parser.parse_args()
-    device = serial.Serial(args.device_link, timeout=0)
-    master = open_relay_pty(args.relay_link)
+    try:
+        device = serial.Serial(args.device_link, timeout=0)
+    except serial.SerialException as error:
+        sys.exit(f'wire_relay: cannot open the device: {error}')
+    try:
+        master = open_relay_pty(args.relay_link)
+    except OSError as error:
+        device.close()
+        sys.exit(f'wire_relay: cannot make the relay link {args.relay_link}: {error.strerror}')
     try:
         relay(device, master, args.reply_delay_ms * 1e-3, args.silent_s, args.crc)
     finally:
