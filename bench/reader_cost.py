@@ -9,6 +9,7 @@ wall time, all threads) is printed per reader count, with the loop alone (no pub
 the floor, interleaved over --rounds.
 
     source scripts/env.sh && python bench/reader_cost.py [--seconds 10] [--readers 3]
+    python bench/reader_cost.py --wake-cost [--seconds 3]   (what a wake-up itself costs)
 """
 
 import argparse
@@ -52,6 +53,43 @@ def publisher(rate: float, seconds: float, readers: int, publish: bool) -> dict:
     node.destroy_node()
     rclpy.try_shutdown()
     return figures
+
+
+def wake_cost(period_s: float, count: int) -> None:
+    """Print this thread's CPU per loop turn: what waking costs, and a publish awake or not.
+
+    A publish right after a sleep costs several times one in a tight loop: the cost is in
+    waking cold (caches, the hypervisor), which is why the node set's CPU follows its
+    wake-ups more than its messages.
+    """
+    import rclpy
+
+    from flipper_control.dds import configure_dds
+    from flipper_interfaces_msgs.msg import FlipperEstimate
+
+    configure_dds(synchronous_publication=True)
+    rclpy.init()
+    node = rclpy.create_node('reader_cost_wake')
+    out, message = node.create_publisher(FlipperEstimate, TOPIC, 10), FlipperEstimate()
+
+    def per_turn(work, pause_s: float) -> float:
+        start = time.thread_time()
+        for _ in range(count):
+            work()
+            if pause_s:
+                time.sleep(pause_s)
+        return (time.thread_time() - start) / count * 1e6
+
+    rows = [('sleep alone', per_turn(lambda: None, period_s)),
+            ('sleep + publish', per_turn(lambda: out.publish(message), period_s)),
+            ('sleep + 3 messages built', per_turn(lambda: [FlipperEstimate() for _ in range(3)],
+                                                  period_s)),
+            ('publish, tight loop', per_turn(lambda: out.publish(message), 0.0))]
+    print(f"this thread's CPU per turn, {count} turns, sleeping {period_s * 1e3:g} ms a turn")
+    for label, us in rows:
+        print(f'  {label:>24}: {us:6.1f} us')
+    node.destroy_node()
+    rclpy.try_shutdown()
 
 
 def reader() -> None:
@@ -98,11 +136,16 @@ def main() -> None:
     parser.add_argument('--no-publish', dest='publish', action='store_false',
                         help=argparse.SUPPRESS)
     parser.add_argument('--reader', action='store_true', help=argparse.SUPPRESS)
+    parser.add_argument('--wake-cost', action='store_true',
+                        help='instead: the CPU of one turn of a paced loop, with and without '
+                             'a publish, against a publish in a tight loop')
     args = parser.parse_args()
     os.environ.setdefault('ROS_DOMAIN_ID', '79')
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if args.reader:
         return reader()
+    if args.wake_cost:
+        return wake_cost(1.0 / args.rate, int(args.seconds * args.rate))
     if args.publisher is not None:
         return print(json.dumps(publisher(args.rate, args.seconds, args.publisher, args.publish)))
     cases = [('loop alone', 0, False)] + [(f'{n} readers', n, True)
