@@ -55,11 +55,11 @@ def configure_dds(environ: dict = os.environ, synchronous_publication: bool = Fa
     ours = chosen is not None and chosen == environ.get('FASTRTPS_DEFAULT_PROFILES_FILE')
     if PROFILE_VARIABLES & environ.keys() and not ours:
         return   # the user's profile decides it all (Fast DDS 2.x, 3.x names)
-    if ours and environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') == 'SYSTEM_DEFAULT':
-        return   # inherited whole from one of our processes
-    profile = package_share() / 'config' / FASTDDS_PROFILE
     _choose_publication_mode(environ, 'SYNCHRONOUS' if synchronous_publication
                              else 'ASYNCHRONOUS')
+    if ours and environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') == 'SYSTEM_DEFAULT':
+        return   # the rest inherited whole from one of our processes
+    profile = package_share() / 'config' / FASTDDS_PROFILE
     peers = _localhost_static_peers(environ)
     if peers is None:
         environ.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')

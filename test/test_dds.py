@@ -36,8 +36,9 @@ def test_a_users_own_profile_or_another_rmw_is_left_alone(user):
 
 
 @pytest.mark.unit
-def test_a_process_off_the_control_path_publishes_synchronously_even_under_bringup():
-    bringup = {}
+@pytest.mark.parametrize('discovery', [{}, LOCALHOST], ids=['subnet', 'localhost'])
+def test_a_process_off_the_control_path_publishes_synchronously_even_under_bringup(discovery):
+    bringup = dict(discovery)
     configure_dds(bringup)   # bringup, then a child that inherits what it chose
     estimator = dict(bringup)
     configure_dds(estimator, synchronous_publication=True)
