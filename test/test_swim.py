@@ -320,9 +320,8 @@ def test_use_sim_time_cannot_be_switched_at_run_time(swimmer, node):
 
 
 def test_a_gait_on_sim_time_ticks_with_the_clock_not_the_wall(graph, probe, node_set):
-    # The tick runs on the gait's control lane, on the node's clock: 1 s of /clock in
-    # 0.2 s of wall time is 50 commands at 50 Hz, stamped on the clock (a wall-clock
-    # timer would give about 10).
+    # The tick runs on the gait's control lane, on the node's clock: each 20 ms step of
+    # /clock gives one command stamped on the clock, and with the clock stopped none comes.
     import time
 
     from rosgraph_msgs.msg import Clock
@@ -333,16 +332,16 @@ def test_a_gait_on_sim_time_ticks_with_the_clock_not_the_wall(graph, probe, node
         m.header.stamp.sec + m.header.stamp.nanosec * 1e-9), 200)
     clock = probe.create_publisher(Clock, '/clock', 10)
     spin_until(probe, lambda: clock.get_subscription_count() >= 1, 10.0, 'the gait on /clock')
-    start_s, step_ns = 100, 10_000_000
-    for step in range(101):   # 100.00 .. 101.00 s, 10 ms a step, 2 ms of wall time apart
-        now = start_s * 1_000_000_000 + step * step_ns
+    start_ns, period_ns = 100_000_000_000, 20_000_000
+    for step in range(1, 26):   # 100.02 .. 100.50 s of /clock
+        now = start_ns + step * period_ns
         clock.publish(Clock(clock=Time(sec=now // 1_000_000_000, nanosec=now % 1_000_000_000)))
-        time.sleep(0.002)   # pacing the clock, not a wait for an outcome
-    spin_until(probe, lambda: len([s for s in stamps if s >= start_s + 0.9]) >= 4, 5.0,
-               'the commands of the last 0.1 s of /clock')
-    in_window = [s for s in stamps if start_s <= s <= start_s + 1.0]
-    assert 45 <= len(in_window) <= 51, stamps
-    assert all(s <= start_s + 1.0 for s in stamps), 'a command stamped past the clock'
+        spin_until(probe, lambda now=now: stamps and stamps[-1] >= now * 1e-9 - 1e-6, 5.0,
+                   f'the tick at {now * 1e-9:.2f} s of /clock')
+    heard = len(stamps)
+    time.sleep(0.3)   # a measurement window: the clock stands still, so must the gait
+    assert len(stamps) == heard, 'the gait ticked with /clock stopped: a wall-clock timer'
+    assert all(start_ns * 1e-9 <= s <= 100.5 + 1e-6 for s in stamps), stamps
 
 
 def _ctl(*args: str):

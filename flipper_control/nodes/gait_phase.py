@@ -143,7 +143,7 @@ class GaitPhase(Node):
             self, Swim, 'flipper/swim', execute_callback=self._execute_swim,
             goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
             result_timeout=SWIM_RESULT_KEPT_S)
-        self._last_output = None
+        self._last_output = None   # (output, stamp) of the last tick
         # The tick and the state on a lane of their own: the executor of the services, the
         # Swim action and the parameters is not woken at every tick (docs/benchmarks.md).
         self.control = Lane(self, 'control')
@@ -438,32 +438,39 @@ class GaitPhase(Node):
 
     # Control loop.
     def _tick(self) -> None:
-        """On the control lane: step the machine, publish the command, wake a Swim goal."""
+        """On the control lane: step the machine, publish the command, wake a Swim goal.
+
+        The command and a phase change's state carry the instant the machine was stepped
+        to, not when they were published: a wait for the GIL between the two (the goal's
+        prediction runs beside) must not move a phase boundary.
+        """
+        stamp = self.get_clock().now()
         with self.lock:
-            output = self.machine.step(self.now())
+            output = self.machine.step(stamp.nanoseconds * 1e-9)
             if output.phase_changed or (self.active_goal is not None
                                         and self.active_goal.is_cancel_requested):
                 self._wake_goal()
         message = FlipperCommand(phase=output.phase, stroke=output.stroke,
                                  left=side_to_msg(output.left), right=side_to_msg(output.right))
-        message.header.stamp = self.get_clock().now().to_msg()
+        message.header.stamp = stamp.to_msg()
         message.header.frame_id = self.base_frame
         self.command_pub.publish(message)
-        self._last_output = output
+        self._last_output = output, message.header.stamp
         if output.phase_changed:
             self.get_logger().info(f'stroke {output.stroke}: {Phase(output.phase).name}')
             self._publish_state()
 
     def _publish_state(self) -> None:
-        output = self._last_output
-        if output is None:
+        """Publish the machine's state as of the last tick, stamped with that tick's instant."""
+        if self._last_output is None:
             return
+        output, stamp = self._last_output
         state = GaitState(mode=self.machine.gait.mode if output.phase else MODE_STOP,
                           phase=output.phase, stroke=output.stroke,
                           phase_elapsed=output.phase_elapsed,
                           phase_duration=output.phase_duration,
                           params=gait_to_msg(self.machine.gait))
-        state.header.stamp = self.get_clock().now().to_msg()
+        state.header.stamp = stamp
         state.header.frame_id = self.base_frame
         self.state_pub.publish(state)
 
