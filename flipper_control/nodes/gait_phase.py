@@ -447,9 +447,6 @@ class GaitPhase(Node):
         stamp = self.get_clock().now()
         with self.lock:
             output = self.machine.step(stamp.nanoseconds * 1e-9)
-            if output.phase_changed or (self.active_goal is not None
-                                        and self.active_goal.is_cancel_requested):
-                self._wake_goal()
         message = FlipperCommand(phase=output.phase, stroke=output.stroke,
                                  left=side_to_msg(output.left), right=side_to_msg(output.right))
         message.header.stamp = stamp.to_msg()
@@ -459,6 +456,11 @@ class GaitPhase(Node):
         if output.phase_changed:
             self.get_logger().info(f'stroke {output.stroke}: {Phase(output.phase).name}')
             self._publish_state()
+        # After the state: a client hears gait_state's phase before the goal's feedback.
+        with self.lock:
+            if output.phase_changed or (self.active_goal is not None
+                                        and self.active_goal.is_cancel_requested):
+                self._wake_goal()
 
     def _publish_state(self) -> None:
         """Publish the machine's state as of the last tick, stamped with that tick's instant."""
