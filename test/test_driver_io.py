@@ -138,10 +138,10 @@ def test_a_silent_device_does_not_make_the_io_thread_spin(make_bench):
     bench = make_bench(reply_latency_s=0.002)
     bench.device.faults.silent = True
     bench.wait(lambda: bench.core.counters.reply_timeouts >= 2, 2.0, 'two reply timeouts')
-    start = bench.io_thread_cpu_s()
-    time.sleep(1.0)   # a measurement window: the thread's CPU over one silent second
-    assert bench.io_thread_cpu_s() - start < 0.2
-    assert bench.core.counters.reply_timeouts >= 10
+    start, timeouts = bench.io_thread_cpu_s(), bench.core.counters.reply_timeouts
+    time.sleep(0.5)   # a measurement window: the thread's CPU over half a silent second
+    assert bench.io_thread_cpu_s() - start < 0.1
+    assert bench.core.counters.reply_timeouts - timeouts >= 5   # still asking, 50 ms apart
 
 
 def test_watchdog_fires_on_time_with_a_silent_device(make_bench):

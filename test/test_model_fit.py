@@ -190,6 +190,7 @@ def test_a_bag_of_commands_and_a_tracker_pose_is_a_track_in_the_frame_it_started
 
 
 @pytest.mark.system
+@pytest.mark.beside   # no bound on time: the fit replays the shafts as they were recorded
 @pytest.mark.timeout(150)
 def test_a_bag_of_the_perturbed_mock_fits_its_constants_and_the_overlay_predicts_a_new_swim(
         graph, probe, tmp_path):
