@@ -299,4 +299,7 @@ def run_driver(node, publisher, device: Device, joint, args, name: str, tree, pr
 
 
 if __name__ == '__main__':
-    main()
+    try:
+        main()
+    except KeyboardInterrupt:   # the drivers and the relay are stopped by the finally blocks
+        sys.exit('command_latency: interrupted')

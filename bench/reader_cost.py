@@ -94,7 +94,7 @@ def wake_cost(period_s: float, count: int) -> None:
 
 def reader() -> None:
     import rclpy
-    from rclpy.executors import ExternalShutdownException
+    from reference_node import spin_until_stopped
 
     from flipper_control.dds import configure_dds
     from flipper_interfaces_msgs.msg import FlipperEstimate
@@ -103,12 +103,7 @@ def reader() -> None:
     rclpy.init()
     node = rclpy.create_node('reader_cost_reader')
     node.create_subscription(FlipperEstimate, TOPIC, lambda _: None, 10)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        rclpy.try_shutdown()
+    spin_until_stopped(node)
 
 
 def measure(readers: int, publish: bool, args) -> dict:

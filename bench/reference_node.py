@@ -11,17 +11,22 @@ from std_msgs.msg import Float64
 RATE_HZ = 50.0
 
 
-def main() -> None:
-    rclpy.init()
-    node = rclpy.create_node('cpu_reference')
-    publisher = node.create_publisher(Float64, 'cpu_reference', 10)
-    node.create_timer(1.0 / RATE_HZ, lambda: publisher.publish(Float64(data=1.0)))
+def spin_until_stopped(node) -> None:
+    """Spin a bench's node until Ctrl-C, SIGTERM's shutdown or an external one; shut down."""
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         rclpy.try_shutdown()
+
+
+def main() -> None:
+    rclpy.init()
+    node = rclpy.create_node('cpu_reference')
+    publisher = node.create_publisher(Float64, 'cpu_reference', 10)
+    node.create_timer(1.0 / RATE_HZ, lambda: publisher.publish(Float64(data=1.0)))
+    spin_until_stopped(node)
 
 
 if __name__ == '__main__':

@@ -139,20 +139,18 @@ class Lane:
         self._owner, self._name = node, name
         self.node = polled_node(node, name)
         self._wake = self.node.create_guard_condition(lambda: None)
-        self._subscriptions: list[tuple[object, Callable]] = []
-        self._timers: list[tuple[object, Callable]] = []
+        self._subscriptions: list = []   # rclpy's, each with its callback
+        self._timers: list = []
         self._running = False
         self._thread: threading.Thread | None = None
 
     def subscribe(self, msg_type, topic: str, callback: Callable, qos) -> None:
-        subscription = self.node.create_subscription(msg_type, topic, callback, qos)
-        self._subscriptions.append((subscription, callback))
+        self._subscriptions.append(self.node.create_subscription(msg_type, topic, callback, qos))
 
     def timer(self, period_s: float, callback: Callable, clock=None) -> None:
         """Add a timer, on the owner's clock by default (so sim time follows the node)."""
-        timer = self.node.create_timer(period_s, callback,
-                                       clock=clock or self._owner.get_clock())
-        self._timers.append((timer, callback))
+        self._timers.append(self.node.create_timer(period_s, callback,
+                                                   clock=clock or self._owner.get_clock()))
 
     def start(self) -> 'Lane':
         self._running = True
@@ -165,35 +163,35 @@ class Lane:
 
         wait_set = rclpy_implementation.WaitSet(len(self._subscriptions), 1, len(self._timers),
                                                 0, 0, 0, self.node.context.handle)
-        handles = [entity.handle for entity, _ in (*self._subscriptions, *self._timers)]
         while self._running and self.node.context.ok():
             try:
-                ready = self._wait(wait_set, handles)
+                ready = self._wait(wait_set)
             except (RCLError, RuntimeError):   # the context or the handles went during close
                 break
             for callback, argument in ready:
                 self._guarded(callback, argument)
         wait_set.destroy_when_not_in_use()
 
-    def _wait(self, wait_set, handles) -> list[tuple[Callable, tuple]]:
+    def _wait(self, wait_set) -> list[tuple[Callable, tuple]]:
         """Wait once; return the callbacks due, with their arguments, in order."""
         with contextlib.ExitStack() as held:
-            for handle in (*handles, self._wake.handle):
-                held.enter_context(handle)
+            for entity in (*self._subscriptions, *self._timers, self._wake):
+                held.enter_context(entity.handle)
             wait_set.clear_entities()
-            for subscription, _ in self._subscriptions:
+            for subscription in self._subscriptions:
                 wait_set.add_subscription(subscription.handle)
-            for timer, _ in self._timers:
+            for timer in self._timers:
                 wait_set.add_timer(timer.handle)
             wait_set.add_guard_condition(self._wake.handle)
             wait_set.wait(int(SPIN_PERIOD_S * 1e9))
             ready = []
-            for index, (timer, callback) in enumerate(self._timers):
+            for index, timer in enumerate(self._timers):
                 if wait_set.is_ready('timer', index) and timer.handle.is_timer_ready():
                     timer.handle.call_timer()
-                    ready.append((callback, ()))
-        for subscription, callback in self._subscriptions:
-            ready += [(callback, (message,)) for message, _info in take_all(subscription)]
+                    ready.append((timer.callback, ()))
+        for subscription in self._subscriptions:
+            ready += [(subscription.callback, (message,))
+                      for message, _info in take_all(subscription)]
         return ready
 
     def _guarded(self, callback: Callable, argument: tuple) -> None:
