@@ -16,12 +16,13 @@ from flipper_control.hardware.driver_core import (
     Health,
     PULSES_OFF,
 )
+from flipper_control.hardware.driver_io import MAX_WAIT_S
 from flipper_control.hardware.mock_device import MockMaestro
 from flipper_control.hardware.protocol import Command, FrameParser
 
 pytestmark = pytest.mark.unit
 
-CYCLE_S = 0.01
+TOLERANCE_S = 1e-6   # the rules act at their own deadline (next_rule_at)
 
 
 def active_core(now: float = 0.0) -> DriverCore:
@@ -132,6 +133,24 @@ def test_reconnect_resends_setup_then_the_target_the_rules_allow():
     assert core.counters.disconnects == 1
 
 
+def test_the_next_rule_time_follows_the_watchdog_the_lock_and_the_park():
+    core = active_core()
+    assert core.next_rule_at() == math.inf, 'nothing to time before the first command'
+    core.command((2.0, 0.0, 2.0, 0.0), 1.0)
+    assert core.next_rule_at() == pytest.approx(1.0 + CONFIG.command_timeout_s)
+    core.lock(False, 1.1)   # the lock's silence is due first (0.5 s) only if no command comes
+    core.command((2.0, 0.0, 2.0, 0.0), 1.5)
+    assert core.next_rule_at() == pytest.approx(1.1 + CONFIG.estop_lock_timeout_s)
+    core.lock(True, 1.6)   # e-stopped: pulses are off and no rule is left to time
+    assert core.next_rule_at() == math.inf
+    parking = active_core()
+    parking.command((2.0, 0.0, 2.0, 0.0), 1.0)
+    parking.park(1.1)
+    assert parking.next_rule_at() == pytest.approx(1.1 + CONFIG.park_s)
+    parking.step(1.1 + CONFIG.park_s)
+    assert parking.next_rule_at() == math.inf
+
+
 def test_park_holds_the_safe_pose_then_stops_pulses():
     core = active_core()
     core.command((2.0, 0.0, 2.0, 0.0), 0.0)
@@ -191,10 +210,11 @@ class DriverMachine(RuleBasedStateMachine):
         self.last_accepted: float | None = None
 
     def _run(self, seconds: float) -> None:
-        """Advance time in I/O cycles, writing what the core says, as DriverIO does."""
+        """Advance time as DriverIO waits (to the next rule's time), writing what is due."""
         end = self.now + seconds
         while self.now < end - 1e-12:
-            self.now = min(self.now + CYCLE_S, end)
+            due = max(self.core.next_rule_at() + 1e-9, self.now + 1e-9)
+            self.now = min(due, self.now + MAX_WAIT_S, end)
             self.core.step(self.now)
             self._deliver()
             self._check_timeout_rule()
@@ -209,7 +229,7 @@ class DriverMachine(RuleBasedStateMachine):
         core = self.core
         if (core.connected and core.active and not core.estopped
                 and self.last_accepted is not None
-                and self.now - self.last_accepted > CONFIG.command_timeout_s + CYCLE_S):
+                and self.now - self.last_accepted > CONFIG.command_timeout_s + TOLERANCE_S):
             assert self.device_target == safe_targets(), 'no safe pose after the timeout'
 
     @rule(values=st.tuples(*[st.floats(-4.0, 4.0) | st.just(math.nan)] * 4))

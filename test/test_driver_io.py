@@ -1,5 +1,6 @@
 """The I/O thread over a real pty against the mock Maestro: slow and silent devices."""
 
+from dataclasses import replace
 import os
 from pathlib import Path
 import threading
@@ -22,14 +23,15 @@ pytestmark = pytest.mark.pty
 class Bench:
     """Driver core + I/O thread on one end of a pty, the mock device on the other."""
 
-    def __init__(self, tmp_path, reply_latency_s: float, feedback_hz: float = 50.0) -> None:
+    def __init__(self, tmp_path, reply_latency_s: float, feedback_hz: float = 50.0,
+                 config=CONFIG) -> None:
         self.device = MockMaestro(reply_latency_s=reply_latency_s)
         self.device_lock = threading.Lock()
         self.port = PtyPort(str(tmp_path / 'maestro'))
         self.port.open()
         self.server = MockServer(self.device, self.port, self.device_lock)
         self.server.start()
-        self.core = DriverCore(CALIBRATION, CONFIG)
+        self.core = DriverCore(CALIBRATION, config)
         self.lock = threading.Lock()
         self.feedback: list[tuple[float, dict]] = []
         self.logs: list[str] = []
@@ -54,9 +56,17 @@ class Bench:
 
     def io_thread_cpu_s(self) -> float:
         """CPU seconds (user + system) the I/O thread has used."""
-        native_id = self.io._thread.native_id
-        fields = Path(f'/proc/self/task/{native_id}/stat').read_text().rsplit(')', 1)[1].split()
+        fields = self._io_task('stat').rsplit(')', 1)[1].split()
         return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+    def io_thread_wakeups(self) -> int:
+        """Count the times the I/O thread slept and was woken (voluntary switches)."""
+        line = next(line for line in self._io_task('status').splitlines()
+                    if line.startswith('voluntary_ctxt_switches'))
+        return int(line.split()[1])
+
+    def _io_task(self, name: str) -> str:
+        return Path(f'/proc/self/task/{self.io._thread.native_id}/{name}').read_text()
 
     def frames(self, command: Command) -> list:
         with self.device_lock:
@@ -117,6 +127,28 @@ def test_feedback_reads_every_joint_in_one_exchange_with_a_slow_device(make_benc
     assert bench.core.counters.reply_timeouts == 0 and bench.core.counters.invalid_replies == 0
 
 
+def test_feedback_rides_with_commands_at_its_own_rate(make_bench):
+    # The query goes in the command's write: the device and the I/O thread wake once for
+    # both, and the thread only for the replies (it polled every 10 ms before). The driver's
+    # defaults: feedback at 20 Hz, the gait's commands at 50 Hz.
+    bench = make_bench(reply_latency_s=0.002, feedback_hz=20.0)
+    bench.command(0.0)
+    bench.wait(lambda: len(bench.feedback) >= 2, 2.0, 'feedback')
+    with bench.device_lock:
+        bench.device.received.clear()
+    start, wakeups = len(bench.feedback), bench.io_thread_wakeups()
+    for index in range(50):   # 50 Hz commands for a second, each frame different
+        bench.command(-0.3 + index * 0.012)
+        time.sleep(0.02)
+    wakeups, replies = bench.io_thread_wakeups() - wakeups, len(bench.feedback) - start
+    exchanges = bench.frames(Command.GET_ERRORS)   # one per exchange, after its positions
+    targets = {r.stamp for r in bench.frames(Command.SET_MULTIPLE_TARGETS)}
+    riding = sum(r.stamp in targets for r in exchanges)
+    assert 17 <= replies <= 24, replies   # 20 Hz over about 1.05 s: 21
+    assert riding >= 0.8 * len(exchanges), (riding, len(exchanges))
+    assert wakeups <= 1.5 * replies, (wakeups, replies)
+
+
 def test_commands_are_not_delayed_by_a_slow_or_silent_device(make_bench):
     bench = make_bench(reply_latency_s=0.002)
     slow = _latencies(bench, 30, 0.01)
@@ -144,15 +176,22 @@ def test_a_silent_device_does_not_make_the_io_thread_spin(make_bench):
     assert bench.core.counters.reply_timeouts - timeouts >= 5   # still asking, 50 ms apart
 
 
-def test_watchdog_fires_on_time_with_a_silent_device(make_bench):
-    bench = make_bench(reply_latency_s=0.002)
-    bench.device.faults.silent = True
+@pytest.mark.parametrize('case', ['silent device', 'slow feedback, short timeout'])
+def test_watchdog_fires_on_time(make_bench, case):
+    # With 1 Hz feedback the thread sleeps long: the first command must move its wait to
+    # the watchdog's deadline (its 0.1 s backstop would be late for a 30 ms timeout).
+    config = CONFIG if case == 'silent device' else replace(CONFIG, command_timeout_s=0.03)
+    bench = make_bench(reply_latency_s=0.002, config=config,
+                       feedback_hz=50.0 if case == 'silent device' else 1.0)
+    bench.device.faults.silent = case == 'silent device'
+    if not bench.device.faults.silent:   # the first reply: the thread begins a long wait
+        bench.wait(lambda: bench.feedback, 2.0, 'the first reply')
     sent = bench.command(0.4)
     bench.wait(lambda: bench.frames(Command.SET_MULTIPLE_TARGETS)
                and bench.frames(Command.SET_MULTIPLE_TARGETS)[-1].frame.values
                == safe_targets(), 1.0, 'the safe pose')
     elapsed = bench.frames(Command.SET_MULTIPLE_TARGETS)[-1].stamp - sent
-    assert CONFIG.command_timeout_s <= elapsed <= CONFIG.command_timeout_s + 0.05, elapsed
+    assert config.command_timeout_s <= elapsed <= config.command_timeout_s + 0.04, elapsed
 
 
 def test_estop_reaches_the_device_at_once(make_bench):

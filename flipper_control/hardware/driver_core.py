@@ -275,6 +275,16 @@ class DriverCore:
             self.pulses_off()
         return events
 
+    def next_rule_at(self) -> float:
+        """When a time rule of step() may next act (clock s; inf if none can)."""
+        due = math.inf
+        if not self.estopped and self._lock_seen is not None and not self._lock_true:
+            due = self._lock_seen + self.config.estop_lock_timeout_s
+        if (self.active and not self.estopped and not self.tripped
+                and self._last_command is not None):
+            due = min(due, self._last_command + self.config.command_timeout_s)
+        return due if self._off_at is None else min(due, self._off_at)
+
     def output(self, now: float) -> bytes:
         """Bytes to write now: setup after a connect, each queued command, the target."""
         if not self.connected:

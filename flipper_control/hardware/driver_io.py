@@ -4,9 +4,12 @@ ros2_control's read/write cycle, in one thread: callbacks only hand the core new
 wake this thread, so a slow or silent device costs the feedback path, never a command.
 Each cycle: apply the core's time rules, write the newest frame if it changed, send the
 feedback queries back to back when due, and wait (select) for replies, a wake-up or the
-next deadline. A new target is written as soon as it arrives, even while replies are due:
-the command lane writes it itself (write_now), under the port lock this thread holds for
-every port operation but its wait, so a command costs no hand-over to this thread.
+next deadline: a reply's, the feedback's or the core's next time rule (no polling). A new
+target is written as soon as it arrives, even while replies are due: the command lane writes
+it itself (write_now), under the port lock this thread holds for every port operation but
+its wait, so a command costs no hand-over to this thread. A feedback exchange due within
+half a period rides in the command's write, so the device and this thread wake once for
+both; without commands the exchanges keep their own times.
 """
 
 from collections.abc import Callable
@@ -20,8 +23,9 @@ from flipper_control.hardware.driver_core import DriverCore
 from flipper_control.hardware.errors import MaestroError
 from flipper_control.hardware.serial_link import SerialLink
 
-CYCLE_S = 0.01              # time rules (watchdog, lock, park) checked at least this often
+MAX_WAIT_S = 0.1            # a backstop: the waits end at the rules' own deadlines
 RECONNECT_POLL_S = 0.02
+FEEDBACK_SLACK = 0.5        # of a period: an exchange rides with a command this near its time
 
 
 class DriverIO:
@@ -48,6 +52,7 @@ class DriverIO:
         self._expected = 0              # reply bytes still due; 0 = no query outstanding
         self._reply_deadline = 0.0
         self._next_feedback = 0.0
+        self._waiting_until = math.inf   # the end of this thread's wait (under the core lock)
         self.failure: BaseException | None = None
         self._port_lock = threading.Lock()   # the port and the reply state; never over a wait
 
@@ -69,10 +74,30 @@ class DriverIO:
     def write_now(self) -> bool:
         """Write the newest frame from the caller's thread (a new command); False if none was.
 
-        The caller then wakes this thread (wake), whose cycle applies the core's time rules.
+        A due feedback query goes in the same write. This thread is woken only if the
+        command moved a time rule before the end of its wait (the first command's watchdog);
+        if False, the caller wakes it (wake), and its cycle writes what is due.
         """
         with self._port_lock:
-            return self._running and self.link.is_open and self._write(self.clock())
+            if not (self._running and self.link.is_open):
+                return False
+            now = self.clock()
+            with self.lock:
+                data = self.core.output(now)
+                sooner = self.core.next_rule_at() < self._waiting_until
+            if data:
+                self._guarded(self.link.write, data + self._feedback_query(now, True),
+                              writing=True)
+        if sooner:
+            self.wake()
+        return bool(data)
+
+    def rules_changed(self) -> None:
+        """Wake this thread if a callback moved a core deadline before the end of its wait."""
+        with self.lock:
+            sooner = self.core.next_rule_at() < self._waiting_until
+        if sooner:
+            self.wake()
 
     def stop(self, timeout_s: float = 1.0) -> None:
         self._running = False
@@ -116,8 +141,11 @@ class DriverIO:
         with self._port_lock:
             was_open = self.link.is_open
             if was_open:
-                self._write(now)
-                self._request_feedback(now)
+                with self.lock:
+                    data = self.core.output(now)
+                data += self._feedback_query(now, False)
+                if data and self.link.is_open:
+                    self._guarded(self.link.write, data, writing=True)
             else:
                 reopened = self._reconnect(now)
         if was_open:
@@ -136,38 +164,44 @@ class DriverIO:
         self.log('info', f'connected to {self.link.port}')
         return True
 
-    def _write(self, now: float) -> bool:
-        with self.lock:
-            data = self.core.output(now)
-        if data:
-            self._guarded(self.link.write, data, writing=True)
-        return bool(data)
+    def _feedback_query(self, now: float, riding: bool) -> bytes:
+        """Return the feedback query if an exchange is due (riding: with a command), else b''.
 
-    def _request_feedback(self, now: float) -> None:
+        Each exchange keeps its time on a schedule of the feedback period: one riding with
+        a command goes up to half a period early, one alone goes half a period late, so the
+        average rate is the feedback rate either way.
+        """
         if self._expected and now > self._reply_deadline:
             with self.lock:
                 self.core.reply_timeout()
             self._expected = 0
             self._reply.clear()
-        if self._expected or now < self._next_feedback:
-            return
+        slack = FEEDBACK_SLACK * self.feedback_period_s
+        due = self._next_feedback + (-slack if riding else slack)
+        if self._expected or now < due or now - self._query_sent_at < slack:
+            return b''
         self._next_feedback = max(self._next_feedback + self.feedback_period_s, now)
         stray = self._guarded(self.link.read_available)
         if stray:   # bytes nobody asked for: a late reply or a noisy device
             with self.lock:
                 self.core.invalid_reply(now)
+        if not self.link.is_open:   # that read found the port gone
+            return b''
         with self.lock:
             query, self._expected = self.core.feedback_query()
         self._reply.clear()
         self._reply_deadline = now + self.reply_timeout_s
         self._query_sent_at = now
-        self._guarded(self.link.write, query, writing=True)
+        return query
 
     def _wait(self, now: float) -> None:
         # While a query is outstanding the next one waits for its reply or its timeout: a
         # feedback time passed meanwhile is no deadline (it made a silent device a busy loop).
-        due = self._reply_deadline if self._expected else self._next_feedback
-        timeout = max(0.0, min(now + CYCLE_S, due) - self.clock())
+        due = self._reply_deadline if self._expected else (
+            self._next_feedback + FEEDBACK_SLACK * self.feedback_period_s)
+        with self.lock:
+            self._waiting_until = min(now + MAX_WAIT_S, due, self.core.next_rule_at())
+        timeout = max(0.0, self._waiting_until - self.clock())
         with self._port_lock:
             if not self.link.is_open:
                 return

@@ -14,6 +14,7 @@ from flipper_control.hardware.mock_device import MockMaestro
 from flipper_control.hardware.pty_port import PtyPort
 
 IDLE_POLL_S = 0.01
+STOP_POLL_S = 0.1   # with no reply due the read waits this long: how soon stop() is seen
 HOST_QUIET_S = 0.2   # no byte from the host this long: it has let go (its feedback is 50 Hz)
 
 
@@ -53,7 +54,7 @@ class MockServer:
             now = self.clock()
             while self._due and self._due[0][0] <= now:
                 self.port.write(self._due.popleft()[1])
-            timeout = IDLE_POLL_S if not self._due else max(0.0, self._due[0][0] - now)
+            timeout = STOP_POLL_S if not self._due else max(0.0, self._due[0][0] - now)
             if not self.port.is_open:
                 self._due.clear()
                 time.sleep(IDLE_POLL_S)

@@ -36,7 +36,7 @@ from flipper_control.nodes.conversions import water_speed_from_msg
 from flipper_control.robot.description import BASE_FRAME, flipper_frame
 from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate, FlipperSideEstimate
 
-# Inputs queued between two takes (50 Hz streams, 20 ms apart: a few; more for slow takes).
+# Inputs queued between two takes (50 Hz streams, a take every 50 ms: a few; more for slow takes).
 QUEUE_DEPTH = 50
 MAX_BODY_STEP_S = 0.1   # the dead-reckoned body's longest step: a gap is not a glide
 
@@ -65,7 +65,7 @@ class Estimator(Node):
         self.declare_parameter('exact_model', False, describe(
             'evaluate the model exactly per message (0.5 ms) instead of on its table '
             '(11 us; interpolation error in docs/model.md)', True))
-        self.declare_parameter('take_period_s', 0.02, describe(
+        self.declare_parameter('take_period_s', 0.05, describe(
             'how often to take the commands and joint states that arrived (one wake-up for '
             'both streams; each still gets its estimate, stamped as its input)', True,
             float_range=(0.001, 0.5)))

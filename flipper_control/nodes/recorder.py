@@ -69,7 +69,7 @@ class Recorder(Node):
             '`ros2 bag record --include-hidden-topics`', True))
         self.declare_parameter('discovery_period_s', 1.0, describe(
             'how often to look for new topics', True, float_range=(0.1, 60.0)))
-        self.declare_parameter('take_period_s', 0.05, describe(
+        self.declare_parameter('take_period_s', 0.2, describe(
             'how often to take what arrived (one wake-up for all topics; messages keep '
             'their arrival time)', True, float_range=(0.001, 0.5)))
         self.declare_parameter('min_free_mb', 100.0, describe(

@@ -402,6 +402,7 @@ class ServoDriver(LifecycleNode):
             response.success, response.message = self.core.reset_estop(time.monotonic())
         self._diagnostics()   # publishes estop_state too
         if response.success:
+            self.io.rules_changed()   # the silence rule of estop_lock applies again
             self.get_logger().info(response.message)
         else:
             self.get_logger().warn(response.message)
@@ -417,7 +418,9 @@ class ServoDriver(LifecycleNode):
             self._publish_estop_state()
             self.get_logger().error('E-STOP engaged (estop_lock true): no pulses until '
                                     'reset_estop')
-        elif self._activate_on_lock:   # autostart held back by require_estop_lock
+            return
+        self.io.rules_changed()   # the first message arms the silence rule
+        if self._activate_on_lock:   # autostart held back by require_estop_lock
             self._activate_on_lock = False
             self.get_logger().info('estop_lock heard: activating')
             self._activate_or_retry()
