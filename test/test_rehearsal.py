@@ -108,7 +108,9 @@ def test_the_mock_body_is_the_models_body_and_the_prediction_the_model(rehearsal
     # rest: the model's integration starts at the first state with every shaft powered.
     window = window[next(i for i, m in enumerate(window) if all(map(math.isfinite, m.position))):]
     assert all(math.isfinite(p) for m in window for p in m.position), 'pulses off mid-swim'
+    # mock/odometry comes at every n-th shaft step (odometry_rate): end the window on one.
     swum = {_seconds(m.header.stamp): m.pose.pose.position.x for m in odometry}
+    window = window[:max(i for i, m in enumerate(window) if _seconds(m.header.stamp) in swum) + 1]
     mock = swum[_seconds(window[-1].header.stamp)]
     integrated = _integrated(geometry, window)
     print(f'mock body {mock * 100:.3f} cm, the model on its shafts {integrated * 100:.3f} cm, '

@@ -66,6 +66,7 @@ class MockParameters:
     crc: bool
     device_number: int
     publish_rate: float
+    odometry_rate: float
     reply_latency_s: float
     servo_time_constant_s: float
     servo_load: bool
@@ -94,6 +95,9 @@ class MockHardware(Node):
                                                              True, int_range=(0, 127)))
         self.declare_parameter('publish_rate', 50.0, describe('mock/joint_states rate (Hz)',
                                                               True, float_range=(1.0, 500.0)))
+        self.declare_parameter('odometry_rate', 25.0, describe(
+            'mock/odometry and /tf rate (Hz): every n-th step of publish_rate, the nearest; '
+            'the body is stepped at every one', True, float_range=(1.0, 500.0)))
         self.declare_parameter('reply_latency_s', MINI_MAESTRO_USB_REPLY_S, describe(
             'delay of every reply (s); default: a Mini Maestro over USB', True,
             float_range=(0.0, 0.5)))
@@ -133,6 +137,8 @@ class MockHardware(Node):
         self.odom_frame = robot_frame(self, ODOM_FRAME)
         self.tf_message = tf_message_class()
         self._last_step: float | None = None
+        self._steps = 0
+        self._odometry_every = max(1, round(self.params.publish_rate / self.params.odometry_rate))
         self.lock = threading.Lock()
         self.port = PtyPort(port_or_mock_link(self, self.params.link_path))
         self._open_port()
@@ -173,7 +179,10 @@ class MockHardware(Node):
         message.position = np.where(np.isfinite(commanded), shafts, math.nan).tolist()
         self.joint_pub.publish(message)
         if dt > 0:
-            self._publish_odometry(stamp, self._move_body(dt, before, shafts))
+            pose = self._move_body(dt, before, shafts)
+            self._steps += 1
+            if self._steps % self._odometry_every == 0:
+                self._publish_odometry(stamp, pose)
 
     def _load(self, commanded: np.ndarray) -> np.ndarray:
         """Membrane torque (N*m) on the spread servos at their shaft angles; 0 on swing."""
