@@ -29,6 +29,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 import yaml
 
 from flipper_control.dds import configure_dds, DiscoveryError
@@ -294,7 +295,7 @@ def _executor(nodes: list[Node]):
         name = ('events' if all(getattr(node, 'EVENTS_EXECUTOR', False) for node in nodes)
                 else DEFAULT_EXECUTOR)
     return {'events': EventsExecutor, 'multi': MultiThreadedExecutor}.get(
-        name, SingleThreadedExecutor)()
+        name, SingleThreadedExecutor)(context=first.context)
 
 
 def _one_line(error: Exception) -> str:
@@ -328,7 +329,10 @@ def check_params_files(argv: list[str]) -> None:
                                      f'{{ros__parameters: {{...}}}} mappings')
 
 
-SPIN_PERIOD_S = 0.1   # the executor's wait; a stop signal wakes it at once (_SignalWake)
+# The longest wait of an executor or a lane: a backstop only, since a stop signal, a shutdown,
+# a node's Done and a lane's close wake them at once (each poll wakes a process: 10 Hz of
+# them cost the driver more than its diagnostics).
+SPIN_PERIOD_S = 1.0
 SUPERVISOR_PID_ENV = 'FLIPPER_SUPERVISOR_PID'   # set by bringup for its children
 PR_SET_PDEATHSIG = 1   # linux/prctl.h
 
@@ -356,26 +360,49 @@ def _install_stop_signals(stop: threading.Event) -> int:
     return read_end
 
 
+class Done(threading.Event):
+    """A node's own end (a replay finished, a recording stopped); setting it wakes the spin."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._wakers: list[Callable[[], None]] = []
+
+    def on_set(self, wake: Callable[[], None]) -> None:
+        self._wakers.append(wake)
+
+    def set(self) -> None:
+        super().set()
+        for wake in self._wakers:
+            wake()
+
+
 class _SignalWake:
-    """Wake the executor from a thread when a stop signal arrives.
+    """End the spin from a thread when a stop signal arrives (or a node's Done is set).
 
     Python runs a signal handler only once the executor's wait returns, so a thread reads
-    the wake-up pipe and wakes the executor (its own guard condition, or the events
-    executor's queue). The wake and close share a lock: the thread never wakes an executor
-    the main thread is shutting down (the suspect of a destroy_node that never returned,
-    with the signals already ignored).
+    the wake-up pipe, completes the future the spin waits for and wakes the executor (its
+    own guard condition, or the events executor's queue): a wake alone does not end an
+    rclpy spin_once, which waits again until work or its timeout. The end and close share a
+    lock: the thread never wakes an executor the main thread is shutting down (the suspect
+    of a destroy_node that never returned, with the signals already ignored).
     """
 
     def __init__(self, executor, read_end: int, stop: threading.Event) -> None:
         self._executor, self._read_end, self._stop = executor, read_end, stop
+        self.ended = Future()
         self._lock = threading.Lock()
         threading.Thread(target=self._watch, name='stop-signal', daemon=True).start()
 
     def _watch(self) -> None:
         os.read(self._read_end, 1)
         self._stop.set()
+        self.end()
+
+    def end(self) -> None:
         with self._lock:
             if self._executor is not None:
+                if not self.ended.done():
+                    self.ended.set_result(True)
                 self._executor.wake()
 
     def close(self) -> None:
@@ -446,9 +473,12 @@ def _spin(nodes: list[Node], stop: threading.Event, wakeup: int) -> None:
         executor.add_node(node)
     wake = _SignalWake(executor, wakeup, stop)
     done = [until for node in nodes if (until := getattr(node, 'done', None)) is not None]
+    for until in done:
+        until.on_set(wake.end)
     try:
-        while rclpy.ok() and not stop.is_set() and not any(until.is_set() for until in done):
-            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+        while (nodes[0].context.ok() and not stop.is_set()
+               and not any(until.is_set() for until in done)):
+            executor.spin_until_future_complete(wake.ended, timeout_sec=SPIN_PERIOD_S)
     finally:
         wake.close()
         executor.shutdown(timeout_sec=1.0)

@@ -2,7 +2,6 @@
 
 from dataclasses import dataclass
 import sys
-import threading
 import time
 
 from rclpy.clock import Clock, ClockType
@@ -16,6 +15,7 @@ from flipper_control.nodes.common import (
     arrival_ns,
     ConfigurationError,
     describe,
+    Done,
     polled_node,
     qos_for,
     read_parameters,
@@ -100,7 +100,7 @@ class Recorder(Node):
         self.create_timer(self.params.take_period_s, self._take, clock=steady)
         self.create_timer(self.params.discovery_period_s, self._discover)
         self.create_timer(self.params.flush_interval_s, self._flush)
-        self.done = threading.Event()   # run_node ends the process when it is set
+        self.done = Done()   # run_node ends the process when it is set
         self.exit_code = 0
         self._said_stop = False
         self._discover()

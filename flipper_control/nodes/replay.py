@@ -15,6 +15,7 @@ from flipper_control.bag.reader import BagReader, message_class
 from flipper_control.nodes.common import (
     ConfigurationError,
     describe,
+    Done,
     read_parameters,
     run_node,
 )
@@ -82,7 +83,7 @@ class Replay(Node):
             if self.topics is None or topic in self.topics:
                 self._publisher(topic, type_name, qos.get(topic, []))
         self._stop = threading.Event()
-        self.done = threading.Event()
+        self.done = Done()
         self.exit_code = 0
         self._thread = threading.Thread(target=self._play, daemon=True)
         self._thread.start()

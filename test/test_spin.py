@@ -1,0 +1,80 @@
+"""nodes/common's spin: a node's Done, a stop signal and a shutdown end it at once.
+
+Its wait is a backstop of SPIN_PERIOD_S (1 s), so an end that waited for it would show.
+"""
+
+import os
+import threading
+import time
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from flipper_control.nodes.common import _spin, Done, SPIN_PERIOD_S
+
+pytestmark = [pytest.mark.ros, pytest.mark.beside]
+
+
+class Finishing(Node):
+    """A node that ends by itself, as a replay at the end of its bag."""
+
+    def __init__(self, context: Context) -> None:
+        super().__init__('finishing', context=context, start_parameter_services=False)
+        self.done = Done()
+
+
+class FinishingOnEvents(Finishing):
+    EVENTS_EXECUTOR = True   # nodes/common._executor: the events executor
+
+
+@pytest.fixture
+def context():
+    context = Context()
+    rclpy.init(context=context)
+    yield context
+    context.try_shutdown()
+
+
+def _spin_until(context: Context, kind: type, end) -> float:
+    """Spin a node of kind, call end(node, signal pipe); return the seconds the spin took."""
+    node = kind(context)
+    stop, (read_end, write_end) = threading.Event(), os.pipe()
+
+    def spin() -> None:
+        try:
+            _spin([node], stop, read_end)
+        except ExternalShutdownException:   # a shutdown's end, taken by run_nodes
+            pass
+    spinner = threading.Thread(target=spin)
+    try:
+        spinner.start()
+        time.sleep(0.2)   # the executor is in its wait (nothing else can be waited on)
+        started = time.monotonic()
+        end(node, write_end)
+        spinner.join(5.0)
+        assert not spinner.is_alive(), 'the spin did not end'
+        return time.monotonic() - started
+    finally:
+        node.destroy_node()
+        os.close(read_end)
+        os.close(write_end)
+
+
+@pytest.mark.parametrize('kind', [Finishing, FinishingOnEvents])
+@pytest.mark.parametrize('end', ['done', 'stop signal', 'shutdown'])
+def test_the_spin_ends_at_once_not_at_its_backstop(context, kind, end):
+    actions = {'done': lambda node, pipe: threading.Thread(target=node.done.set).start(),
+               'stop signal': lambda node, pipe: os.write(pipe, b'\0'),
+               'shutdown': lambda node, pipe: context.shutdown()}
+    assert _spin_until(context, kind, actions[end]) < SPIN_PERIOD_S / 2
+
+
+def test_done_wakes_each_waiter_once_set():
+    done, woken = Done(), []
+    done.on_set(lambda: woken.append(1))
+    assert not woken and not done.is_set()
+    done.set()
+    assert woken == [1] and done.is_set()
