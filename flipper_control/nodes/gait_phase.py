@@ -71,6 +71,7 @@ STATE_HISTORY_DEPTH = 130   # 10 s of 10 Hz states and 3 phase changes per secon
 # goal's client is gone (SIGKILL, a lost link): the robot parks and the goal aborts.
 SWIM_CLIENT_GONE_S = 1.0
 CLIENT_CHECK_PERIOD_S = 0.25
+MID_STROKE = (Phase.GLIDE, Phase.RECOVER)   # not logged (each line is also a /rosout publish)
 
 
 @dataclass(frozen=True)
@@ -454,7 +455,8 @@ class GaitPhase(Node):
         self.command_pub.publish(message)
         self._last_output = output, message.header.stamp
         if output.phase_changed:
-            self.get_logger().info(f'stroke {output.stroke}: {Phase(output.phase).name}')
+            if output.phase not in MID_STROKE:   # a line per stroke; every phase is on gait_state
+                self.get_logger().info(f'stroke {output.stroke}: {Phase(output.phase).name}')
             self._publish_state()
         # After the state: a client hears gait_state's phase before the goal's feedback.
         with self.lock:
