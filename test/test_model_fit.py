@@ -248,8 +248,12 @@ def _record(graph, probe, reset, odometry: list, bag: Path, swim) -> Path:
     _from_rest(probe, reset, odometry)   # before: the reset's jump is no swim
     recorder = graph.start('recorder', '-p', f'output:={bag}', '-p',
                            'topics:=["/mock/joint_states", "/mock/odometry"]')
-    spin_until(probe, lambda: probe.count_subscribers('/mock/odometry') >= 2, 20.0,
-               'the recorder on mock/odometry')
+    # Written, not only subscribed: a reader in the graph may not be matched yet, and a bag
+    # whose first pose comes after the swim began does not start from rest.
+    spin_until(probe, lambda: all(
+        topic in recorder.counters and recorder.counters[topic].written
+        for topic in ('/mock/joint_states', '/mock/odometry')), 20.0,
+        'the recorder writing the mock topics')
     swim()
     graph.stop(recorder)
     return bag

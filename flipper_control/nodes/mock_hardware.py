@@ -12,7 +12,7 @@ import sys
 import threading
 import time
 
-from geometry_msgs.msg import Vector3Stamped
+from geometry_msgs.msg import TransformStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.node import Node
@@ -142,6 +142,13 @@ class MockHardware(Node):
         self.lock = threading.Lock()
         self.port = PtyPort(port_or_mock_link(self, self.params.link_path))
         self._open_port()
+        # One message of each kind, filled at every step: building one costs more than the
+        # step (a publish serializes it at once, so refilling it after is safe).
+        self._shafts = JointState(name=list(JOINTS))
+        self._shafts.header.frame_id = self.base_frame
+        self._odometry = Odometry(child_frame_id=self.base_frame)
+        self._odometry.header.frame_id = self.odom_frame
+        self._transforms = self.tf_message(transforms=[TransformStamped()])
         self.joint_pub = self.create_publisher(JointState, 'mock/joint_states', 10)
         self.odometry_pub = self.create_publisher(Odometry, 'mock/odometry', 10)
         self.tf_pub = self.create_publisher(self.tf_message, TF_TOPIC, TF_QOS)
@@ -174,8 +181,8 @@ class MockHardware(Node):
         self._last_step = now
         before = self.servos.angles.copy()
         shafts = self.servos.step(dt, commanded, self._load(commanded))
-        message = JointState(name=list(JOINTS))
-        message.header.stamp, message.header.frame_id = stamp, self.base_frame
+        message = self._shafts
+        message.header.stamp = stamp
         message.position = np.where(np.isfinite(commanded), shafts, math.nan).tolist()
         self.joint_pub.publish(message)
         if dt > 0:
@@ -212,16 +219,17 @@ class MockHardware(Node):
         return response
 
     def _publish_odometry(self, stamp, pose: BodyPose) -> None:
-        message = Odometry(child_frame_id=self.base_frame)
-        message.header.stamp, message.header.frame_id = stamp, self.odom_frame
+        message = self._odometry
+        message.header.stamp = stamp
         position, orientation = message.pose.pose.position, message.pose.pose.orientation
         position.x, position.y = pose.x, pose.y
         orientation.z, orientation.w = math.sin(pose.yaw / 2), math.cos(pose.yaw / 2)
         message.twist.twist.linear.x, message.twist.twist.angular.z = pose.speed, pose.yaw_rate
         self.odometry_pub.publish(message)
-        self.tf_pub.publish(self.tf_message(transforms=[transform_stamped(
-            self.odom_frame, self.base_frame, (pose.x, pose.y, 0.0),
-            (0.0, 0.0, orientation.z, orientation.w), stamp)]))
+        transform_stamped(self.odom_frame, self.base_frame, (pose.x, pose.y, 0.0),
+                          (0.0, 0.0, orientation.z, orientation.w), stamp,
+                          self._transforms.transforms[0])
+        self.tf_pub.publish(self._transforms)
 
     def _inject_fault(self, request: InjectFault.Request,
                       response: InjectFault.Response) -> InjectFault.Response:

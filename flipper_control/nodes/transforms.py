@@ -26,10 +26,13 @@ def tf_message_class() -> type:
     return TFMessage
 
 
-def transform_stamped(parent: str, child: str, translation, rotation,
-                      stamp) -> TransformStamped:
-    """Build parent -> child: translation (m), rotation as a quaternion (x, y, z, w)."""
-    stamped = TransformStamped()
+def transform_stamped(parent: str, child: str, translation, rotation, stamp,
+                      stamped: TransformStamped | None = None) -> TransformStamped:
+    """Build parent -> child: translation (m), rotation as a quaternion (x, y, z, w).
+
+    stamped: a message to fill instead of a new one (a 50 Hz publisher reuses its own).
+    """
+    stamped = TransformStamped() if stamped is None else stamped
     stamped.header.stamp, stamped.header.frame_id = stamp, parent
     stamped.child_frame_id = child
     to, turn = stamped.transform.translation, stamped.transform.rotation
