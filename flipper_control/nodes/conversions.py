@@ -19,9 +19,12 @@ def gait_to_msg(gait: Gait) -> GaitParams:
                       **{name: float(getattr(gait, name)) for name in FIELDS})
 
 
-def side_to_msg(side: SideCommand) -> FlipperSide:
-    return FlipperSide(spread_angle=side.spread, swing_angle=side.swing,
-                       swing_velocity=side.swing_velocity)
+def side_to_msg(side: SideCommand, message: FlipperSide | None = None) -> FlipperSide:
+    """Fill message (a 50 Hz publisher reuses its own), or a new one."""
+    message = FlipperSide() if message is None else message
+    message.spread_angle, message.swing_angle = side.spread, side.swing
+    message.swing_velocity = side.swing_velocity
+    return message
 
 
 def water_speed_from_msg(message: Vector3Stamped, base_frame: str) -> tuple[float | None, str]:

@@ -127,6 +127,8 @@ class GaitPhase(Node):
         self._predictor = ThreadPoolExecutor(max_workers=1)
         self._twist_map = self._predictor.submit(TwistMap.build, self.geometry, self.requested,
                                                  self.limits)
+        self._command = FlipperCommand()   # refilled at every tick (a publish serializes it)
+        self._command.header.frame_id = self.base_frame
         self.command_pub = self.create_publisher(FlipperCommand, 'flipper/command', 10)
         # Every phase change is a GaitState: a reliable reader that falls behind under load
         # must not lose one to a short history (a PUSH lasts 0.15 s), so keep 10 s of them.
@@ -448,10 +450,11 @@ class GaitPhase(Node):
         stamp = self.get_clock().now()
         with self.lock:
             output = self.machine.step(stamp.nanoseconds * 1e-9)
-        message = FlipperCommand(phase=output.phase, stroke=output.stroke,
-                                 left=side_to_msg(output.left), right=side_to_msg(output.right))
+        message = self._command
+        message.phase, message.stroke = output.phase, output.stroke
+        side_to_msg(output.left, message.left)
+        side_to_msg(output.right, message.right)
         message.header.stamp = stamp.to_msg()
-        message.header.frame_id = self.base_frame
         self.command_pub.publish(message)
         self._last_output = output, message.header.stamp
         if output.phase_changed:
