@@ -1,15 +1,16 @@
 """Participants joining and leaving during a swim: watchdog trips and command gaps.
 
 Run: source scripts/env.sh && python bench/churn.py [--seconds 60] [--period 1.0]
-     [--modes SYNCHRONOUS ASYNCHRONOUS]
+     [--modes SYNCHRONOUS ASYNCHRONOUS default]
 For each Fast DDS publication mode (RMW_FASTRTPS_PUBLICATION_MODE, given to every process
-of the set) in one run: bringup (mock, driver, gait, estimator; no recorder, no live view)
-on a domain of its own, a continuous swim (flipper/start), and a child process that
-creates and destroys a bare rclpy participant every --period s, as an operator's
-`flipperctl status` does. An observer (its own process, joined before the churn starts)
-times gait_phase's flipper/command by header stamp and reads the driver's
-`watchdog_trips` from /diagnostics. Prints per mode: participants created, watchdog trips,
-the largest and p99 gap between commands (the gait's period is 20 ms).
+of the set; `default`: none given, each node's own choice, dds.configure_dds) in one run:
+bringup (mock, driver, gait, estimator; no recorder, no live view) on a domain of its own,
+a continuous swim (flipper/start), and a child process that creates and destroys a bare
+rclpy participant every --period s, as an operator's `flipperctl status` does. An observer
+(its own process, joined before the churn starts) times gait_phase's flipper/command by
+header stamp and reads the driver's `watchdog_trips` from /diagnostics. Prints per mode:
+participants created, watchdog trips, the largest and p99 gap between commands (the gait's
+period is 20 ms).
 """
 
 import argparse
@@ -66,6 +67,8 @@ def _run_mode(mode: str, seconds: float, period: float, folder: Path) -> dict:
     env = {**os.environ, 'RMW_FASTRTPS_PUBLICATION_MODE': mode,
            'ROS_DOMAIN_ID': str(150 + os.getpid() % 50),
            'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+    if mode == 'default':
+        del env['RMW_FASTRTPS_PUBLICATION_MODE']
     bringup = subprocess.Popen(['bringup', '--no-record', '--no-foxglove', '--link',
                                 str(folder / 'maestro'), '--runs-dir', str(folder)],
                                env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
