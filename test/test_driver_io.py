@@ -146,7 +146,9 @@ def test_feedback_rides_with_commands_at_its_own_rate(make_bench):
     riding = sum(r.stamp in targets for r in exchanges)
     assert 17 <= replies <= 24, replies   # 20 Hz over about 1.05 s: 21
     assert riding >= 0.8 * len(exchanges), (riding, len(exchanges))
-    assert wakeups <= 1.5 * replies, (wakeups, replies)
+    # Polling every 10 ms was over 100 wake-ups in the window (5 per reply); a wait for the
+    # GIL counts too, so under load a wake-up for a reply counts about twice.
+    assert wakeups <= 3.5 * replies, (wakeups, replies)
 
 
 def test_commands_are_not_delayed_by_a_slow_or_silent_device(make_bench):

@@ -79,18 +79,9 @@ class DriverIO:
         if False, the caller wakes it (wake), and its cycle writes what is due.
         """
         with self._port_lock:
-            if not (self._running and self.link.is_open):
-                return False
-            now = self.clock()
-            with self.lock:
-                data = self.core.output(now)
-                sooner = self.core.next_rule_at() < self._waiting_until
-            if data:
-                self._guarded(self.link.write, data + self._feedback_query(now, True),
-                              writing=True)
-        if sooner:
-            self.wake()
-        return bool(data)
+            written = self._running and self.link.is_open and self._send(self.clock(), True)
+        self.rules_changed()
+        return written
 
     def rules_changed(self) -> None:
         """Wake this thread if a callback moved a core deadline before the end of its wait."""
@@ -141,11 +132,7 @@ class DriverIO:
         with self._port_lock:
             was_open = self.link.is_open
             if was_open:
-                with self.lock:
-                    data = self.core.output(now)
-                data += self._feedback_query(now, False)
-                if data and self.link.is_open:
-                    self._guarded(self.link.write, data, writing=True)
+                self._send(now, False)
             else:
                 reopened = self._reconnect(now)
         if was_open:
@@ -163,6 +150,18 @@ class DriverIO:
             self.core.connected_at(now)
         self.log('info', f'connected to {self.link.port}')
         return True
+
+    def _send(self, now: float, riding: bool) -> bool:
+        """Write the core's output and a due feedback query at once; True if output was due.
+
+        riding: for a command (write_now): a query goes only with a frame.
+        """
+        with self.lock:
+            data = self.core.output(now)
+        query = self._feedback_query(now, riding) if data or not riding else b''
+        if (data or query) and self.link.is_open:
+            self._guarded(self.link.write, data + query, writing=True)
+        return bool(data)
 
     def _feedback_query(self, now: float, riding: bool) -> bytes:
         """Return the feedback query if an exchange is due (riding: with a command), else b''.
