@@ -219,7 +219,8 @@ def main() -> None:
     parser.add_argument('--silent-s', type=float, default=0.0,
                         help='with --relay, also a row per latency in which the device is '
                              'silent this long, from a quarter into the run; 0 = none')
-    parser.add_argument('--repeat', type=int, default=1, help='runs of each row')
+    parser.add_argument('--repeat', type=int, default=1,
+                        help='runs of each row, the drivers in turn (baseline, new, ...)')
     parser.add_argument('--measure-priority', type=int, default=80,
                         help='SCHED_FIFO priority of this (measuring) process, so that under '
                              '--stress the publisher and the mock are not what is measured; '
@@ -251,8 +252,9 @@ def main() -> None:
             if tree is not None:
                 drivers.insert(0, ('baseline', tree, 0))
             for count in args.stress:
-                with stress(count, normal_scheduling):
-                    for label, tree_dir, prio in drivers:
+                with stress(count, normal_scheduling):   # each repeat: every driver in turn
+                    for _, (label, tree_dir, prio) in itertools.product(range(args.repeat),
+                                                                        drivers):
                         name = label if not prio else f'new fifo{prio}'
                         run_driver(node, publisher, device, joint, args, name, tree_dir, prio,
                                    count)
@@ -275,8 +277,7 @@ def run_driver(node, publisher, device: Device, joint, args, name: str, tree, pr
             try:
                 wait_ready(node, publisher, wire)
                 run_rate(publisher, 50.0, 2.0, wire, joint)   # warm-up
-                for rate, silent, _ in itertools.product(args.rates, silences,
-                                                         range(args.repeat)):
+                for rate, silent in itertools.product(args.rates, silences):
                     cpu_start, steal_start = cpu_seconds(driver.pid), steal_ticks()
                     wall_start = time.monotonic()
                     r = run_rate(publisher, rate, args.seconds, wire, joint,

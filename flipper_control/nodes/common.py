@@ -330,8 +330,7 @@ def check_params_files(argv: list[str]) -> None:
 
 
 # The longest wait of an executor or a lane: a backstop only, since a stop signal, a shutdown,
-# a node's Done and a lane's close wake them at once (each poll wakes a process: 10 Hz of
-# them cost the driver more than its diagnostics).
+# a node's Done and a lane's close end them at once (each poll wakes a process for nothing).
 SPIN_PERIOD_S = 1.0
 SUPERVISOR_PID_ENV = 'FLIPPER_SUPERVISOR_PID'   # set by bringup for its children
 PR_SET_PDEATHSIG = 1   # linux/prctl.h
