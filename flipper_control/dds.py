@@ -38,15 +38,14 @@ def configure_dds(environ: dict = os.environ, synchronous_publication: bool = Fa
     finds the running services within 0.5 s, not 3 s. UDPv4 only: with Fast DDS's default
     shared-memory transport, publish() blocked for 0.1-0.33 s while other processes were
     starting and matching (1 watchdog trip in 2 of 4 demo runs; with UDPv4 only, 0 in 4).
-    Publication mode: asynchronous costs the publisher a hand-over to Fast DDS's sending
-    thread per message and reader (bench/reader_cost.py: 12.4 against 4.7 % of a core for
-    100 messages/s to 3 readers), so a process that says synchronous_publication (all but
-    servo_driver and foxglove_server) publishes synchronously. Synchronous publication had
-    blocked gait_phase's publish up to 0.32 s while a participant joined, but that stall was
-    shared memory's (bench/churn.py: 0 trips either way on UDPv4). servo_driver publishes
-    joint_states from its I/O thread under the port lock a command's write takes, so it stays
-    asynchronous. Figures: docs/benchmarks.md. Raises DiscoveryError for a static peer that
-    does not resolve.
+    Asynchronous publication: Jazzy's default, synchronous, blocked gait_phase's publish up
+    to 0.32 s while a participant joined (bench/churn.py: 3 watchdog trips in 2 min of
+    operators joining; asynchronous: 1, largest gap 0.11 s, wire latency no worse). But it
+    costs the publisher a hand-over to Fast DDS's sending thread per message and reader
+    (bench/reader_cost.py: 12.4 against 4.7 % of a core for 100 messages/s to 3 readers), so a
+    process whose publishing is off the control path (synchronous_publication: the
+    estimator, the mock, ...) publishes synchronously. Figures: docs/benchmarks.md. Raises
+    DiscoveryError for a static peer that does not resolve.
     """
     from flipper_control.yaml_file import package_share
 

@@ -56,15 +56,15 @@ def test_a_users_publication_mode_is_kept_for_every_node():
 
 
 @pytest.mark.unit
-def test_only_the_driver_and_the_live_view_publish_asynchronously():
-    # The driver's joint_states leave from its I/O thread, under the port lock a command's
-    # write takes; foxglove_server relays clients' publishes (a teleop's commands).
+def test_only_nodes_off_the_control_path_publish_synchronously():
+    # A stall of a synchronous publish (a participant joining) would stop the gait's tick
+    # or the driver's I/O thread, which publishes under the port lock a command's write takes.
     from flipper_control.nodes import node_class
 
-    asynchronous = {name for name in ('servo_driver', 'gait_phase', 'estimator', 'recorder',
-                                      'mock_hardware', 'state_publisher', 'foxglove_server')
-                    if not getattr(node_class(name), 'SYNCHRONOUS_PUBLICATION', False)}
-    assert asynchronous == {'servo_driver', 'foxglove_server'}
+    synchronous = {name for name in ('servo_driver', 'gait_phase', 'estimator', 'recorder',
+                                     'mock_hardware', 'state_publisher', 'foxglove_server')
+                   if getattr(node_class(name), 'SYNCHRONOUS_PUBLICATION', False)}
+    assert synchronous == {'estimator', 'recorder', 'mock_hardware', 'state_publisher'}
 
 
 @pytest.mark.unit

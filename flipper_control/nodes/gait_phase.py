@@ -88,10 +88,6 @@ class GaitParameters:
 
 
 class GaitPhase(Node):
-    # The command leaves from the tick's thread, with no hand-over to Fast DDS's sending
-    # thread; a joining participant no longer stalls it (docs/benchmarks.md, churn.py).
-    SYNCHRONOUS_PUBLICATION = True
-
     def __init__(self, node_name: str = 'gait_phase', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         self.add_on_set_parameters_callback(refuse_sim_time_change)
