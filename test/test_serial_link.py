@@ -1,5 +1,6 @@
 """SerialLink (pyserial) against the mock device core on a real pseudo-terminal."""
 
+import sys
 import threading
 import time
 
@@ -132,3 +133,50 @@ def test_a_stale_link_is_replaced_and_only_our_own_link_removed(tmp_path, stale)
     assert link.is_symlink()
     port.close()
     assert not link.is_symlink()
+
+
+@pytest.fixture
+def unread_port(tmp_path):
+    """Yield a pty nobody reads: the device end of a board that stopped taking bytes."""
+    port = PtyPort(str(tmp_path / 'stuck'))
+    port.open()
+    yield port
+    port.close()
+
+
+def test_a_device_that_stops_reading_fails_the_write_in_its_timeout(unread_port):
+    link = SerialLink(str(unread_port.link), timeout_s=0.05)
+    link.open()
+    started = time.monotonic()
+    with pytest.raises(SerialLinkError, match=r'wrote \d+ of 1000000 bytes in 0.05 s'):
+        link.write(bytes(1_000_000))
+    assert time.monotonic() - started < 1.0 and not link.is_open
+
+
+def test_a_complete_write_is_no_timeout_when_the_gil_came_back_late(device):
+    # pyserial's own write raised "Write timeout" after writing every byte when the call
+    # took longer than the timeout: here a thread holds the GIL for 0.2 s at a time, so
+    # the writer gets it back late after each os.write. Under load that closed a good link.
+    port, maestro = device
+    link = SerialLink(str(port.link), timeout_s=0.05)
+    link.open()
+    running, interval = True, sys.getswitchinterval()
+
+    def hold_the_gil() -> None:
+        while running:
+            pass
+    sys.setswitchinterval(0.2)
+    holder = threading.Thread(target=hold_the_gil, daemon=True)
+    try:
+        holder.start()
+        for index in range(5):
+            link.write(encode(Frame(Command.SET_TARGET, 3, (4000 + index,))))
+    finally:
+        running = False
+        sys.setswitchinterval(interval)
+        holder.join(2.0)
+    assert link.is_open
+    deadline = time.monotonic() + 2.0
+    while [r.frame.values[0] for r in maestro.received] != [4000, 4001, 4002, 4003, 4004]:
+        assert time.monotonic() < deadline, [r.frame for r in maestro.received]
+        time.sleep(0.01)   # the device thread takes the bytes

@@ -1,6 +1,8 @@
 """A serial port (pyserial) with read/write timeouts, exact reads and bounded reconnect."""
 
 import errno
+import os
+import select
 import termios
 import time
 
@@ -68,16 +70,40 @@ class SerialLink:
         return True
 
     def write(self, data: bytes) -> None:
-        """Write every byte or raise SerialLinkError (the port is then closed)."""
+        """Write every byte within timeout_s or raise SerialLinkError (the port is then closed).
+
+        Not pyserial's write: with a write timeout it raised "Write timeout" after a write
+        that had completed whenever the call took longer than the timeout (a thread that got
+        the GIL back late), which closed a working link under load. Here a write fails only
+        if bytes are still unwritten at the deadline: a device that stopped reading.
+        """
         if not self.is_open:
             raise SerialLinkError(f'serial port {self.port} is not open')
         try:
-            written = self._serial.write(data)
-            if written != len(data):
-                raise SerialLinkError(f'{self.port}: wrote {written} of {len(data)} bytes')
+            left = self._write_until(data, time.monotonic() + self.timeout_s)
         except PORT_ERRORS as error:
             self.close()
             raise SerialLinkError(f'{self.port}: write failed: {error}') from error
+        if left:
+            self.close()
+            raise SerialLinkError(f'{self.port}: wrote {len(data) - left} of {len(data)} '
+                                  f'bytes in {self.timeout_s:g} s')
+
+    def _write_until(self, data: bytes, deadline: float) -> int:
+        """Write what the port takes (pyserial opens it non-blocking) until deadline.
+
+        Return the number of bytes left unwritten.
+        """
+        port, view = self._serial.fileno(), memoryview(data)
+        while view:
+            try:
+                view = view[os.write(port, view):]
+            except BlockingIOError:
+                pass
+            wait_s = max(0.0, deadline - time.monotonic())
+            if view and not select.select([], [port], [], wait_s)[1]:
+                break
+        return len(view)
 
     def read_exactly(self, count: int) -> bytes:
         """Read count bytes or raise MaestroTimeout after the read timeout."""
