@@ -477,7 +477,9 @@ def _spin(nodes: list[Node], stop: threading.Event, wakeup: int) -> None:
     try:
         while (nodes[0].context.ok() and not stop.is_set()
                and not any(until.is_set() for until in done)):
-            executor.spin_until_future_complete(wake.ended, timeout_sec=SPIN_PERIOD_S)
+            # spin_until_future_complete would pass a new timeout each turn, and rclpy then
+            # builds a new wait per callback instead of taking all that one wait found.
+            executor.spin_once_until_future_complete(wake.ended, timeout_sec=SPIN_PERIOD_S)
     finally:
         wake.close()
         executor.shutdown(timeout_sec=1.0)
