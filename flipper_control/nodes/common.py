@@ -367,7 +367,10 @@ class Done(threading.Event):
         self._wakers: list[Callable[[], None]] = []
 
     def on_set(self, wake: Callable[[], None]) -> None:
+        """Call wake when this is set (at once if it already is)."""
         self._wakers.append(wake)
+        if self.is_set():
+            wake()
 
     def set(self) -> None:
         super().set()
@@ -471,12 +474,11 @@ def _spin(nodes: list[Node], stop: threading.Event, wakeup: int) -> None:
     for node in nodes:
         executor.add_node(node)
     wake = _SignalWake(executor, wakeup, stop)
-    done = [until for node in nodes if (until := getattr(node, 'done', None)) is not None]
-    for until in done:
-        until.on_set(wake.end)
+    for node in nodes:
+        if (until := getattr(node, 'done', None)) is not None:
+            until.on_set(wake.end)
     try:
-        while (nodes[0].context.ok() and not stop.is_set()
-               and not any(until.is_set() for until in done)):
+        while nodes[0].context.ok() and not wake.ended.done():
             # spin_until_future_complete would pass a new timeout each turn, and rclpy then
             # builds a new wait per callback instead of taking all that one wait found.
             executor.spin_once_until_future_complete(wake.ended, timeout_sec=SPIN_PERIOD_S)
