@@ -15,7 +15,8 @@
     command_max_age_s: 1.0          # commands stamped further from the driver clock: rejected
     park_s: 0.5                     # deactivate/shutdown: hold the safe pose, then pulses off
     maestro_serial_timeout_s: 0.0   # as set on the Maestro (docs/hardware.md); 0 = not set
-    realtime_priority: 0            # SCHED_FIFO for the driver's threads (root); 0 = off
+    realtime_priority: 50           # SCHED_FIFO for the driver's threads (root or CAP_SYS_NICE;
+                                    # else a warning and normal scheduling); 0 = off
     autostart: false
 /**/mock_hardware:
   ros__parameters:

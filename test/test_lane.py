@@ -57,3 +57,27 @@ def test_a_lane_timer_ticks_on_its_thread_and_close_ends_the_thread(owner, probe
     spin_until(probe, lambda: len(ticks) >= 5, 5.0, 'five ticks at 100 Hz')
     lane.close()   # returns once the thread has ended: no tick can follow
     assert not lane._thread.is_alive()
+
+
+def test_a_late_lane_timer_skips_the_ticks_it_missed_instead_of_bursting(owner, probe):
+    # As rcl's timers do: a tick that overran five periods is followed by one tick a period
+    # on, not by five at once (a burst of stale commands). <= 2 allows one late wake-up.
+    import time
+
+    calls = []
+
+    def tick() -> None:
+        calls.append(time.monotonic())
+        if len(calls) == 3:
+            time.sleep(0.1)   # five periods
+            calls.append(None)
+
+    lane = Lane(owner, 'late')
+    lane.timer(0.02, tick)
+    lane.start()
+    spin_until(probe, lambda: len(calls) >= 8, 5.0, 'ticks after the late one')
+    lane.close()
+    slow_end = calls.index(None)
+    after = [t for t in calls[slow_end + 1:] if t is not None]
+    returned = calls[slow_end - 1] + 0.1
+    assert sum(t < returned + 0.01 for t in after) <= 2, [t - returned for t in after]

@@ -141,7 +141,9 @@ class Lane:
         self.node = polled_node(node, name)
         self._wake = self.node.create_guard_condition(lambda: None)
         self._subscriptions: list = []   # rclpy's, each with its callback
-        self._timers: list = []
+        self._periodic: list[tuple[float, Callable, object]] = []   # period s, callback, clock
+        self._timers: list = []   # rcl timers, made at start() on the wait set's path
+        self._closing = threading.Event()   # wakes the monotonic path's wait at close
         self._running = False
         self._thread: threading.Thread | None = None
 
@@ -150,14 +152,40 @@ class Lane:
 
     def timer(self, period_s: float, callback: Callable, clock=None) -> None:
         """Add a timer, on the owner's clock by default (so sim time follows the node)."""
-        self._timers.append(self.node.create_timer(period_s, callback,
-                                                   clock=clock or self._owner.get_clock()))
+        self._periodic.append((period_s, callback, clock or self._owner.get_clock()))
 
     def start(self) -> 'Lane':
+        """Start the thread: timers alone and off sim time tick on the monotonic clock.
+
+        Such a lane needs no wait set: a plain timed wait costs about half the CPU per tick
+        of rcl's (docs/benchmarks.md, "Round 5"), and the monotonic clock does not jump.
+        On sim time the timers are rcl timers, which follow /clock.
+        """
         self._running = True
-        self._thread = threading.Thread(target=self._run, name=f'{self._name}-lane', daemon=True)
+        monotonic = not self._subscriptions and not any(
+            getattr(clock, 'ros_time_is_active', False) for *_, clock in self._periodic)
+        if not monotonic:
+            self._timers = [self.node.create_timer(period_s, callback, clock=clock)
+                            for period_s, callback, clock in self._periodic]
+        self._thread = threading.Thread(target=self._tick if monotonic else self._run,
+                                        name=f'{self._name}-lane', daemon=True)
         self._thread.start()
         return self
+
+    def _tick(self) -> None:
+        """Call each timer's callback at its period on the monotonic clock, in due order.
+
+        A callback late by more than a period skips the missed calls, as rcl's timers do.
+        """
+        due = [time.monotonic() + period_s for period_s, *_ in self._periodic]
+        while self._running and self.node.context.ok():
+            index = min(range(len(due)), key=due.__getitem__)
+            if self._closing.wait(max(0.0, due[index] - time.monotonic())):
+                break
+            period_s, callback, _ = self._periodic[index]
+            late_periods = (time.monotonic() - due[index]) // period_s
+            due[index] += period_s * (1 + max(0.0, late_periods))
+            self._guarded(callback, ())
 
     def _run(self) -> None:
         from rclpy.impl.implementation_singleton import rclpy_implementation
@@ -215,6 +243,7 @@ class Lane:
         if not self._running:
             return
         self._running = False
+        self._closing.set()
         self._wake.trigger()
         if self._thread is not None:
             self._thread.join(timeout=TEARDOWN_BOUND_S)

@@ -458,8 +458,10 @@ class GaitPhase(Node):
         self.command_pub.publish(message)
         self._last_output = output, message.header.stamp
         if output.phase_changed:
-            if output.phase not in MID_STROKE:   # a line per stroke; every phase is on gait_state
-                self.get_logger().info(f'stroke {output.stroke}: {Phase(output.phase).name}')
+            # Debug: rclpy's logger reads its caller's source line at every call (7 % of the
+            # node in py-spy at one line a stroke); every phase is on gait_state.
+            if output.phase not in MID_STROKE:
+                self.get_logger().debug(f'stroke {output.stroke}: {Phase(output.phase).name}')
             self._publish_state()
         # After the state: a client hears gait_state's phase before the goal's feedback.
         with self.lock:

@@ -169,8 +169,10 @@ class ServoDriver(LifecycleNode):
             return
         failure = make_process_realtime(priority)
         if failure:
-            self.get_logger().warn(f'realtime_priority {priority} not applied ({failure}); '
-                                   f'running with normal scheduling')
+            self.get_logger().warn(
+                f'realtime_priority {priority} not applied ({failure}): running with normal '
+                'scheduling; grant CAP_SYS_NICE or an rtprio limit (docs/operating.md), or set '
+                'realtime_priority 0')
         else:
             self.get_logger().info(f'SCHED_FIFO priority {priority} on every driver thread')
 
