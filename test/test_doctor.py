@@ -1,5 +1,6 @@
 """flipper_doctor against the mock Maestro on a pty, and against what goes wrong on day one."""
 
+import os
 from pathlib import Path
 import shutil
 import subprocess
@@ -37,6 +38,20 @@ def test_every_check_passes_against_the_mock(device):
                  'ros discovery'):
         assert f'ok   {name}: ' in result.stdout
     assert 'note maestro serial timeout: not readable over the serial port' in result.stdout
+    if os.geteuid() == 0:   # root has CAP_SYS_NICE
+        assert 'ok   realtime scheduling: SCHED_FIFO 50 permitted' in result.stdout
+
+
+def test_realtime_scheduling_that_will_be_refused_is_a_note_with_the_fix(device):
+    # setpriv takes CAP_SYS_NICE out of the bounding set (an rtprio limit of 0 stays).
+    result = subprocess.run(['setpriv', '--bounding-set=-sys_nice', '--inh-caps=-sys_nice',
+                             shutil.which('flipper_doctor'), '--timeout', '0.3', '--port',
+                             str(device[1])], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stdout   # a note: the driver runs without it
+    line = next(line for line in result.stdout.splitlines() if 'realtime scheduling' in line)
+    assert line.startswith('note realtime scheduling: realtime_priority 50 will be refused '
+                           '(no CAP_SYS_NICE and an rtprio limit of 0)'), line
+    assert 'limits.conf' in line
 
 
 def _regular_file(path: Path) -> Path:

@@ -3,7 +3,8 @@
 Each failing line comes with its fix. Checks: the Maestro's command port found, a
 character device we may open, the device answering Get Errors (serial mode, baud), its
 error register, its channel count against the calibration, the Maestro's own serial
-timeout, the calibration file, the ROS discovery settings. Plain Python, no ROS graph: it
+timeout, the calibration file, the ROS discovery settings, realtime scheduling for the
+driver. Plain Python, no ROS graph: it
 runs before bringup, and over SSH.
 """
 
@@ -12,6 +13,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 import glob
 import os
+from pathlib import Path
 import stat
 import sys
 
@@ -26,9 +28,10 @@ from flipper_control.hardware.protocol import (
     MaestroErrorBits,
     REPLY_LENGTH,
 )
+from flipper_control.hardware.realtime import realtime_refusal
 from flipper_control.hardware.serial_link import SerialLink
 from flipper_control.tools.arguments import baud_rate, number_in
-from flipper_control.yaml_file import config_dir
+from flipper_control.yaml_file import config_dir, read_yaml
 
 # The Maestro's two USB serial ports: interface 00 takes commands, 02 is the TTL port.
 BY_ID_PATTERN = '/dev/serial/by-id/usb-Pololu_Corporation_Pololu_*Servo_Controller*-if00'
@@ -156,6 +159,25 @@ def check_ros_environment() -> Check:
     return Check('ros discovery', True, settings)
 
 
+def check_realtime(params_file: Path) -> Check:
+    """Say whether servo_driver will get the SCHED_FIFO priority the params file asks for."""
+    try:
+        document = read_yaml(params_file, ValueError, 'the params file')
+        priority = int(document['/**/servo_driver']['ros__parameters'].get('realtime_priority', 0))
+    except (KeyError, TypeError, ValueError) as error:
+        return Check('realtime scheduling', None, f'{params_file}: no servo_driver '
+                     f'realtime_priority read ({error})')
+    if not priority:
+        return Check('realtime scheduling', None, f'off (realtime_priority 0 in {params_file})')
+    refusal = realtime_refusal(priority)
+    if refusal:
+        return Check('realtime scheduling', None, (
+            f'realtime_priority {priority} will be refused ({refusal}): the driver runs with '
+            'normal scheduling, and a busy host delays its commands; to grant it: an rtprio '
+            'limit in /etc/security/limits.conf or CAP_SYS_NICE (docs/hardware.md)'))
+    return Check('realtime scheduling', True, f'SCHED_FIFO {priority} permitted')
+
+
 def run_checks(port: str | None, baud: int, calibration_file: str,
                timeout_s: float) -> list[Check]:
     calibration_check, calibration = check_calibration(calibration_file)
@@ -163,7 +185,8 @@ def run_checks(port: str | None, baud: int, calibration_file: str,
     port = port or (find_ports() or [None])[0]
     if all(check.ok is not False for check in checks):
         checks += check_device(port, baud, calibration, timeout_s)
-    return [*checks, calibration_check, check_ros_environment()]
+    return [*checks, calibration_check, check_ros_environment(),
+            check_realtime(config_dir() / 'flipper_params.yaml')]
 
 
 def main(argv: list[str] | None = None) -> int:
