@@ -5,7 +5,8 @@ LifecycleNode whose configure and activate transitions launch_ros drives (config
 retried every second until the port answers, as bringup's autostart does), gait_phase,
 estimator (the three in one flipper_container with compose:=true), a state publisher
 (ours, or robot_state_publisher with our URDF: state_publisher:=robot_state_publisher),
-the recorder on request (record:=true) and foxglove_server (unless foxglove:=false; on a
+the recorder on request (record:=true; in one flipper_container with the estimator, as
+under bringup, unless compose:=true) and foxglove_server (unless foxglove:=false; on a
 full install foxglove_bridge may serve instead), all under one namespace with one params
 file (its /**/ keys apply under any namespace). Arguments are compared as substitutions,
 never pasted into an expression, so any port string works.
@@ -25,7 +26,12 @@ from launch.actions import (
 )
 from launch.conditions import IfCondition, UnlessCondition
 from launch.events import matches_action
-from launch.substitutions import EqualsSubstitution, LaunchConfiguration
+from launch.substitutions import (
+    AndSubstitution,
+    EqualsSubstitution,
+    LaunchConfiguration,
+    NotSubstitution,
+)
 from launch_ros.actions import LifecycleNode, Node
 from launch_ros.event_handlers import OnStateTransition
 from launch_ros.events.lifecycle import ChangeState
@@ -34,7 +40,7 @@ from lifecycle_msgs.msg import Transition
 
 from flipper_control.hardware.pty_port import MOCK_LINK
 from flipper_control.namespace import frame_id
-from flipper_control.tools.bringup import COMPOSED
+from flipper_control.tools.bringup import COMPOSED, CONSUMERS
 from launch import LaunchDescription
 
 PACKAGE = 'flipper_control'
@@ -101,8 +107,9 @@ def generate_launch_description() -> LaunchDescription:
     sim_time = ParameterValue(LaunchConfiguration('use_sim_time'), value_type=bool)
     params = [LaunchConfiguration('params_file'), {'use_sim_time': sim_time}]
     use_mock = EqualsSubstitution(port, '')
-    apart, composed = (UnlessCondition(LaunchConfiguration('compose')),
-                       IfCondition(LaunchConfiguration('compose')))
+    compose, record = LaunchConfiguration('compose'), LaunchConfiguration('record')
+    apart, composed = UnlessCondition(compose), IfCondition(compose)
+    recorder_params = {'output': LaunchConfiguration('bag'), 'use_sim_time': sim_time}
     driver = LifecycleNode(package=PACKAGE, executable='servo_driver', name='servo_driver',
                            namespace=namespace, output='screen', condition=apart,
                            parameters=[*params, {'port': port, 'autostart': False}])
@@ -116,7 +123,13 @@ def generate_launch_description() -> LaunchDescription:
         Node(package=PACKAGE, executable='gait_phase', name='gait_phase', namespace=namespace,
              parameters=params, condition=apart),
         Node(package=PACKAGE, executable='estimator', name='estimator', namespace=namespace,
-             parameters=params, condition=apart),
+             parameters=params, condition=IfCondition(AndSubstitution(
+                 NotSubstitution(compose), NotSubstitution(record)))),
+        # record:=true: the estimator and the recorder share one (bringup's default).
+        Node(package=PACKAGE, executable='flipper_container', namespace=namespace,
+             arguments=list(CONSUMERS), output='screen',
+             parameters=[*params, recorder_params],
+             condition=IfCondition(AndSubstitution(NotSubstitution(compose), record))),
         # compose:=true: the three in one flipper_container, the driver autostarting as under
         # bringup --compose (no name=: it would rename every node of the process).
         Node(package=PACKAGE, executable='flipper_container', namespace=namespace,
@@ -124,8 +137,8 @@ def generate_launch_description() -> LaunchDescription:
              parameters=[*params, {'port': port, 'autostart': True}]),
         OpaqueFunction(function=_state_publisher),
         Node(package=PACKAGE, executable='recorder', name='recorder', namespace=namespace,
-             parameters=[{'output': LaunchConfiguration('bag'), 'use_sim_time': sim_time}],
-             condition=IfCondition(LaunchConfiguration('record'))),
+             parameters=[recorder_params],
+             condition=IfCondition(AndSubstitution(compose, record))),
         Node(package=PACKAGE, executable='foxglove_server', name='foxglove_server',
              namespace=namespace, parameters=params,
              condition=IfCondition(LaunchConfiguration('foxglove'))),

@@ -132,18 +132,20 @@ class InProcessGraph:
         self._spin(node)
         return node
 
-    def start_command(self, argv: Sequence[str]) -> Node:
-        """Build a node from a bringup command line (`python -m flipper_control.nodes.X ...`)."""
-        module = next(a for a in argv if a.startswith('flipper_control.nodes.'))
-        ros_args = list(argv[list(argv).index('--ros-args') + 1:])
-        return self.start(module.rsplit('.', 1)[1], *ros_args)
+    def start_command(self, argv: Sequence[str]) -> list[Node]:
+        """Build the nodes of a bringup command line: a node's or flipper_container's."""
+        split = list(argv).index('--ros-args')
+        module = next(a for a in argv if a.startswith('flipper_control.'))
+        names = (argv[argv.index(module) + 1:split] if module.endswith('.container')
+                 else [module.rsplit('.', 1)[1]])
+        return [self.start(name, *argv[split + 1:]) for name in names]
 
     def start_set(self, run_dir: Path, *bringup_args: str) -> list[Node]:
         """Build the node set bringup would start with these arguments, in its order."""
         from flipper_control.tools.bringup import node_set
 
-        return [self.start_command(child.argv) for child in node_set(list(bringup_args),
-                                                                     run_dir)]
+        return [node for child in node_set(list(bringup_args), run_dir)
+                for node in self.start_command(child.argv)]
 
     def stop(self, node: Node) -> None:
         """Stop a node's thread (its running callback ends first), then finish it."""

@@ -7,6 +7,7 @@ import shutil
 from bag_helpers import damage_middle_chunk, estimate_bag
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
@@ -223,6 +224,18 @@ def _flipper_bag(*args: str):
     from flipper_control.tools.flipper_bag import main
 
     return run_main(main, *args)
+
+
+@pytest.mark.unit
+def test_info_rates_a_bursty_topic_by_its_mean_and_counts_only_real_gaps():
+    from flipper_control.tools.flipper_bag import rate_and_gaps
+
+    # Three estimates 0.2 ms apart every 50 ms (60 Hz), then one silence of 0.5 s.
+    bursts = [b * 0.05 + k * 0.0002 for b in range(20) for k in range(3)]
+    rate, gaps = rate_and_gaps(np.array([*bursts, bursts[-1] + 0.5]))
+    assert 40 < rate < 60 and gaps == 1
+    assert rate_and_gaps(np.arange(100) * 0.02) == (pytest.approx(50.0), 0)
+    assert rate_and_gaps(np.array([1.0])) == (0.0, 0)
 
 
 @pytest.mark.system

@@ -82,7 +82,7 @@ def test_launch_file_declares_the_arguments_users_set():
 
 def test_every_node_runs_in_the_namespace_argument_and_the_driver_is_a_lifecycle_node():
     nodes = _calls('Node') + _calls('LifecycleNode')
-    assert len(nodes) == 9
+    assert len(nodes) == 10
     for call in nodes:
         namespace = next(kw.value for kw in call.keywords if kw.arg == 'namespace')
         assert ast.unparse(namespace) == 'namespace'
@@ -91,3 +91,21 @@ def test_every_node_runs_in_the_namespace_argument_and_the_driver_is_a_lifecycle
         == 'servo_driver'
     transitions = {ast.unparse(call.args[1]) for call in _calls('_transition')}
     assert transitions == {'Transition.TRANSITION_CONFIGURE', 'Transition.TRANSITION_ACTIVATE'}
+
+
+def test_the_consumers_share_a_container_when_recording_as_under_bringup():
+    from flipper_control.tools.bringup import CONSUMERS
+
+    containers = [c for c in _calls('Node') if 'flipper_container' in _keywords(c)]
+    arguments = {ast.unparse(next(kw.value for kw in c.keywords if kw.arg == 'arguments'))
+                 for c in containers}
+    assert arguments == {'list(COMPOSED)', 'list(CONSUMERS)'} and CONSUMERS == (
+        'estimator', 'recorder')
+    conditions = {ast.unparse(next(kw.value for kw in c.keywords if kw.arg == 'condition'))
+                  for c in [*containers, *(c for c in _calls('Node') if {'estimator', 'recorder'}
+                                           & _keywords(c))]}
+    # Exactly one of: the estimator alone, the consumers' container, the robot side's.
+    assert conditions == {'composed', 'IfCondition(AndSubstitution(compose, record))',
+                          'IfCondition(AndSubstitution(NotSubstitution(compose), record))',
+                          'IfCondition(AndSubstitution(NotSubstitution(compose), '
+                          'NotSubstitution(record)))'}

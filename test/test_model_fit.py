@@ -202,7 +202,7 @@ def test_a_bag_of_the_perturbed_mock_fits_its_constants_and_the_overlay_predicts
     for child in node_set(['--link', str(tmp_path / 'maestro'), '--no-record',
                            '--no-foxglove', '--no-state-publisher'], tmp_path):
         extra = ['-p', f'geometry_overlay:={truth}'] if child.name == 'mock_hardware' else []
-        nodes[child.name] = graph.start_command([*child.argv, *extra])
+        [nodes[child.name]] = graph.start_command([*child.argv, *extra])
     swimmer = Swimmer(probe).ready()
     odometry: list[Odometry] = []
     probe.create_subscription(Odometry, 'mock/odometry', odometry.append, 1000)

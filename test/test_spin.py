@@ -45,7 +45,7 @@ def _spin_until(context: Context, kind: type, end) -> float:
 
     def spin() -> None:
         try:
-            _spin([node], stop, read_end)
+            _spin([node], stop, read_end, [])
         except ExternalShutdownException:   # a shutdown's end, taken by run_nodes
             pass
     spinner = threading.Thread(target=spin)
@@ -78,3 +78,45 @@ def test_done_wakes_each_waiter_once_set():
     assert not woken and not done.is_set()
     done.set()
     assert woken == [1] and done.is_set()
+
+
+class Ticking(Node):
+    """A node that runs on, as the estimator beside a recorder in flipper_container."""
+
+    def __init__(self, context: Context) -> None:
+        super().__init__('ticking', context=context, start_parameter_services=False)
+        self.ticks = 0
+        self.create_timer(0.01, self._tick)
+
+    def _tick(self) -> None:
+        self.ticks += 1
+
+
+@pytest.mark.parametrize('kind', [Finishing, FinishingOnEvents])
+def test_a_composed_nodes_done_ends_it_alone_and_the_others_spin_on(context, kind):
+    finishing, ticking = kind(context), Ticking(context)
+    finishing.finish = lambda: finished.append(time.monotonic())
+    finished, ended = [], []
+    stop, (read_end, write_end) = threading.Event(), os.pipe()
+    spinner = threading.Thread(target=_spin, args=([ticking, finishing], stop, read_end, ended))
+    try:
+        spinner.start()
+        time.sleep(0.2)
+        set_at = time.monotonic()
+        finishing.done.set()
+        deadline = time.monotonic() + 5.0
+        while not finished and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert finished and finished[0] - set_at < SPIN_PERIOD_S / 2, 'not finished at once'
+        assert ended == [finishing]
+        ticks = ticking.ticks
+        time.sleep(0.3)
+        assert spinner.is_alive() and ticking.ticks > ticks, 'the other node stopped too'
+        os.write(write_end, b'\0')   # a stop signal ends the rest
+        spinner.join(5.0)
+        assert not spinner.is_alive() and len(finished) == 1
+    finally:
+        for node in (finishing, ticking):
+            node.destroy_node()
+        os.close(read_end)
+        os.close(write_end)

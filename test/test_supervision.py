@@ -152,11 +152,12 @@ def test_a_dead_recorder_is_said_and_a_stalled_node_stops_the_set(ros_node, tmp_
         spin_until(ros_node, lambda: 'bringup: all nodes up' in process.output(), 30.0,
                    'bringup to hear every node')
         children = _children(process.process.pid)
-        recorder = next(pid for pid, line in children.items()
-                        if 'flipper_control.nodes.recorder' in line)
-        os.kill(recorder, signal.SIGKILL)   # recording is not worth a swim
-        spin_until(ros_node, lambda: 'bringup: recorder exited with -9' in process.output(),
-                   10.0, 'bringup saying the recorder died')
+        # The recorder shares a container with the estimator: neither is worth a swim.
+        consumers = next(pid for pid, line in children.items()
+                         if 'flipper_control.tools.container estimator recorder' in line)
+        os.kill(consumers, signal.SIGKILL)
+        spin_until(ros_node, lambda: 'bringup: flipper_container (estimator, recorder) exited '
+                   'with -9' in process.output(), 10.0, 'bringup saying the container died')
         assert 'the robot runs on without it' in process.output()
         seen = len(swimmer.states)
         spin_until(ros_node, lambda: len(swimmer.states) > seen + 5, 10.0, 'the set running on')

@@ -436,6 +436,12 @@ class _SignalWake:
                     self.ended.set_result(True)
                 self._executor.wake()
 
+    def renew(self) -> None:
+        """Wait afresh: a node's Done ended the last wait, and the others spin on."""
+        with self._lock:
+            if self.ended.done():
+                self.ended = Future()
+
     def close(self) -> None:
         with self._lock:
             self._executor = None
@@ -471,9 +477,10 @@ def run_nodes(build: Callable[[list[Node]], None], args: list[str] | None = None
     wakeup = _install_stop_signals(stop)
     die_with_supervisor()
     nodes: list[Node] = []
+    ended: list[Node] = []   # finished on their own Done, the others running on
     try:
         build(nodes)
-        _spin(nodes, stop, wakeup)
+        _spin(nodes, stop, wakeup, ended)
     except ConfigurationError as error:
         print(f'error: {error}', file=sys.stderr)
         return 2
@@ -485,7 +492,7 @@ def run_nodes(build: Callable[[list[Node]], None], args: list[str] | None = None
     except ExternalShutdownException:
         pass
     finally:
-        _finish(nodes[::-1])
+        _finish(nodes[::-1], ended)
     return _exit_code(nodes)   # a node that ends by itself may report a failure
 
 
@@ -493,11 +500,13 @@ def _exit_code(nodes: list[Node]) -> int:
     return max((getattr(node, 'exit_code', 0) for node in nodes), default=0)
 
 
-def _spin(nodes: list[Node], stop: threading.Event, wakeup: int) -> None:
-    """Spin until a stop signal, an external shutdown, or a node's own `done` Event.
+def _spin(nodes: list[Node], stop: threading.Event, wakeup: int, ended: list[Node]) -> None:
+    """Spin until a stop signal, an external shutdown, or every node's own `done` Event.
 
-    The executor is shut down and released here, before the nodes are destroyed: one
-    collected later touches destroyed handles (an "Exception ignored" traceback at exit).
+    A node whose Done is set (a recording stopped) is finished and appended to ended, and
+    the others spin on: in flipper_container the estimator outlives a full disk. The
+    executor is shut down and released here, before the nodes are destroyed: one collected
+    later touches destroyed handles (an "Exception ignored" traceback at exit).
     """
     executor = _executor(nodes)
     for node in nodes:
@@ -507,13 +516,24 @@ def _spin(nodes: list[Node], stop: threading.Event, wakeup: int) -> None:
         if (until := getattr(node, 'done', None)) is not None:
             until.on_set(wake.end)
     try:
-        while nodes[0].context.ok() and not wake.ended.done():
+        while nodes[0].context.ok() and not stop.is_set():
+            wake.renew()   # before the check: a Done set from here on ends the next wait
+            for node in [n for n in nodes if n not in ended and _is_done(n)]:
+                executor.remove_node(node)
+                _own_finish(node)
+                ended.append(node)
+            if len(ended) == len(nodes):
+                break
             # spin_until_future_complete would pass a new timeout each turn, and rclpy then
             # builds a new wait per callback instead of taking all that one wait found.
             executor.spin_once_until_future_complete(wake.ended, timeout_sec=SPIN_PERIOD_S)
     finally:
         wake.close()
         executor.shutdown(timeout_sec=1.0)
+
+
+def _is_done(node: Node) -> bool:
+    return getattr(node, 'done', None) is not None and node.done.is_set()
 
 
 TEARDOWN_BOUND_S = 2.0   # after the park and pulses off: destroying the node and context
@@ -559,14 +579,18 @@ def _exit_when_overdue(bound_s: float, exit_code: Callable[[], int]) -> Callable
     return cancel
 
 
-def _finish(nodes: list[Node]) -> None:
-    """Park servos, close files, ... on any exit, in order; then destroy them and the context."""
+def _finish(nodes: list[Node], finished: list[Node]) -> None:
+    """Park servos, close files, ... on any exit, in order; then destroy them and the context.
+
+    The finished ones (ended on their own Done) are only destroyed.
+    """
     # A second Ctrl-C must not cut the park short (pulses would stay on): the finish is
     # bounded (park_s <= 5 s), the teardown after it by TEARDOWN_BOUND_S.
     for number in STOP_SIGNALS:
         signal.signal(number, signal.SIG_IGN)
     for node in nodes:
-        _own_finish(node)
+        if node not in finished:
+            _own_finish(node)
     cancel_overdue = _exit_when_overdue(TEARDOWN_BOUND_S, lambda: _exit_code(nodes))
     for node in nodes:
         node.destroy_node()

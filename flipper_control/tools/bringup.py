@@ -1,10 +1,10 @@
 """bringup: the whole node set, with the mock hardware by default, supervised as processes.
 
-One OS process per node (each with its SingleThreadedExecutor; see docs/operating.md for why),
-started in their own session so a Ctrl-C reaches bringup first and the stop runs in a safe
-order: gait, estimator, recorder and servo_driver (which parks the servos), then the mock.
-It also supervises: arguments checked first, a dead or stalled child reported and the set
-stopped, children that die with it (docs/operating.md).
+One OS process per node, but the estimator and the recorder share a flipper_container (see
+docs/operating.md for why), each started in its own session so a Ctrl-C reaches bringup
+first and the stop runs in a safe order: gait, estimator, recorder and servo_driver (which
+parks the servos), then the mock. It also supervises: arguments checked first, a dead or
+stalled child reported and the set stopped, children that die with it (docs/operating.md).
 """
 
 import argparse
@@ -48,9 +48,12 @@ STOP_SETTLE_S = 0.1   # lets the mock publish the parked pose before it is stopp
 START_TIMEOUT_S = 30.0
 FOXGLOVE_ADDRESS_FILE = 'foxglove_address'   # in the run folder: ws:// address, app link
 FOXGLOVE_DEFAULT_PORT = 8765   # Foxglove's default (as foxglove_bridge's)
-# --compose: the robot side in one flipper_container (docs/architecture.md, "Composition");
-# the recorder and the state publisher stay apart (their death is not worth a swim).
+# --compose: the robot side in one flipper_container (docs/architecture.md, "Composition").
 COMPOSED = ('servo_driver', 'gait_phase', 'estimator')
+# By default the two consumers share one (0.85 of their CPU apart); the recorder's own end
+# (a full disk) ends it alone.
+CONSUMERS = ('estimator', 'recorder')
+COMPOSABLE = (*COMPOSED, 'recorder')
 
 
 @dataclass
@@ -58,8 +61,9 @@ class Child:
     name: str
     argv: list[str]
     process: subprocess.Popen | None = None
-    # Recording is not worth a swim: an optional child's death is said, and the set runs on
-    # (the driver, the gait and the deadman are what stop a robot).
+    # Not worth a swim (the recorder, the estimator, a container of only those): an optional
+    # child's death is said, and the set runs on (the driver, the gait and the deadman are
+    # what stop a robot).
     optional: bool = False
     nodes: tuple[str, ...] = ()   # the nodes it runs, when not just its name (a container)
 
@@ -81,8 +85,8 @@ def composed(members: list[Child], names: tuple[str, ...], namespace: str,
              params: Path) -> list[Child]:
     """Replace the named children by one flipper_container running them, where the first was.
 
-    The driver's own -p values (port, autostart, require_estop_lock) go along: no other
-    composed node declares them.
+    Each child's own -p values go along (the driver's port, autostart and
+    require_estop_lock; the recorder's output): no other composed node declares them.
     """
     inside = [c for c in members if c.name in names]
     settings = [arg for c in inside for flag, arg in zip(c.argv, c.argv[1:]) if flag == '-p']
@@ -90,7 +94,7 @@ def composed(members: list[Child], names: tuple[str, ...], namespace: str,
         sys.executable, '-m', 'flipper_control.tools.container', *(c.name for c in inside),
         '--ros-args', *namespace_ros_args(namespace), '--params-file', str(params),
         *(arg for setting in settings for arg in ('-p', setting))],
-        nodes=tuple(c.name for c in inside))
+        optional=all(c.optional for c in inside), nodes=tuple(c.name for c in inside))
     first = members.index(inside[0])
     return [*members[:first], container, *(c for c in members[first:] if c not in inside)]
 
@@ -111,7 +115,9 @@ def children(args: argparse.Namespace, run_dir: Path) -> list[Child]:
                                            'autostart:=true',
                                            f'require_estop_lock:={str(deadman).lower()}')),
         Child('gait_phase', node_command('gait_phase', namespace, params, *overlay)),
-        Child('estimator', node_command('estimator', namespace, params, *overlay)),
+        # Not on the control path either: the robot swims on without its estimates.
+        Child('estimator', node_command('estimator', namespace, params, *overlay),
+              optional=True),
     ]
     if args.state_publisher:   # for ROS tools (RViz2, tf2); not worth a swim either
         result.append(Child('state_publisher', node_command('state_publisher', namespace,
@@ -125,8 +131,9 @@ def children(args: argparse.Namespace, run_dir: Path) -> list[Child]:
             'foxglove_server', namespace, params, f'host:={args.foxglove_host}',
             f'port:={args.foxglove_port}',
             f'address_file:={run_dir / FOXGLOVE_ADDRESS_FILE}')))
-    return composed(result, tuple(args.compose.split(',')), namespace, params) if (
-        args.compose) else result
+    names = CONSUMERS if args.compose is None else tuple(filter(None, args.compose.split(',')))
+    present = [c for c in result if c.name in names]
+    return composed(result, names, namespace, params) if len(present) >= 2 else result
 
 
 def node_set(argv: list[str], run_dir: Path) -> list[Child]:
@@ -179,8 +186,9 @@ class Supervisor:
 
     def exit_line(self, child: Child) -> str:
         log = self.log_dir / f'{child.name}.log'
-        return (f'{child.name} exited with {child.process.returncode}: {last_log_line(log)} '
-                f'(log: {log})')
+        held = f' ({", ".join(child.nodes)})' if child.nodes != (child.name,) else ''
+        return (f'{child.name}{held} exited with {child.process.returncode}: '
+                f'{last_log_line(log)} (log: {log})')
 
     def failure(self) -> str | None:
         """Say which child died or stalled (and why, as far as bringup can tell), or None."""
@@ -250,8 +258,8 @@ def check_arguments(args: argparse.Namespace) -> str | None:
     if not (math.isfinite(args.stall_timeout) and args.stall_timeout > 0):
         return f'--stall-timeout must be a number of seconds > 0, got {args.stall_timeout}'
     names = (args.compose or '').split(',')
-    if args.compose is not None and (len(set(names)) < 2 or not set(names) <= set(COMPOSED)):
-        return (f'--compose takes two or more of {",".join(COMPOSED)}, comma-separated, '
+    if args.compose and (len(set(names)) < 2 or not set(names) <= set(COMPOSABLE)):
+        return (f'--compose takes two or more of {",".join(COMPOSABLE)}, comma-separated, '
                 f'got {args.compose!r}')
     try:
         check_params_files(['--params-file', args.params_file])
@@ -305,8 +313,10 @@ def _parser() -> argparse.ArgumentParser:
                              '/tf_static for ROS tools)')
     parser.add_argument('--compose', nargs='?', const=','.join(COMPOSED), metavar='NODES',
                         help=f'run these nodes (default {",".join(COMPOSED)}) in one '
-                             'flipper_container process, on one executor, instead of one '
-                             'process each')
+                             'flipper_container process, on one executor; without it '
+                             f'{" and ".join(CONSUMERS)} share one')
+    parser.add_argument('--no-compose', dest='compose', action='store_const', const='',
+                        help='run every node in a process of its own')
     parser.add_argument('--geometry-overlay', metavar='YAML', help='fitted constants '
                         '(flipper_model fit --out) for the mock, the gait and the estimator')
     parser.add_argument('--no-foxglove', dest='foxglove', action='store_false',
@@ -351,6 +361,7 @@ def _supervise(supervisor: Supervisor, stop: dict) -> int:
         for child in supervisor.dead(optional=True):
             if child.name not in lost:
                 lost.add(child.name)
+                supervisor.watch.forget(child.nodes)   # its silence is said, not a stall
                 print(f'bringup: {supervisor.exit_line(child)}; the robot runs on without it',
                       file=sys.stderr, flush=True)
         if not shown and (address := foxglove_address(supervisor.log_dir.parent)):

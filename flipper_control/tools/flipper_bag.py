@@ -18,7 +18,7 @@ from flipper_control.robot.description import BASE_FRAME, urdf_file
 from flipper_control.tools.estimate_rows import estimate_row, plot_estimates
 from flipper_control.viewer.scene import joint_positions, RobotScene, SCENE_TOPIC
 
-GAP_FACTOR = 5.0   # a gap is an interval over 5x the topic's median period
+GAP_FACTOR = 5.0   # a gap is an interval over 5x the topic's mean period
 PROGRESS_EVERY = 20000
 
 
@@ -41,14 +41,25 @@ def info(path: str) -> int:
     print(f'duration: {duration:.3f} s, messages: {len(everything)}')
     print(f'  {"topic":<28} {"type":<44} {"count":>7} {"rate (Hz)":>9} {"gaps":>5}')
     for topic in sorted(stamps):
-        times = np.sort(np.array(stamps[topic])) / 1e9
-        intervals = np.diff(times)
-        rate = 1.0 / np.median(intervals) if len(intervals) and np.median(intervals) > 0 else 0
-        gaps = int(np.sum(intervals > GAP_FACTOR * np.median(intervals))) if len(
-            intervals) else 0
-        print(f'  {topic:<28} {types[topic]:<44} {len(times):>7} {rate:>9.1f} {gaps:>5}')
+        rate, gaps = rate_and_gaps(np.array(stamps[topic]) / 1e9)
+        print(f'  {topic:<28} {types[topic]:<44} {len(stamps[topic]):>7} {rate:>9.1f} {gaps:>5}')
     _say_damage(reader)
     return 0
+
+
+def rate_and_gaps(times_s: np.ndarray) -> tuple[float, int]:
+    """Return a topic's mean rate (Hz) and its intervals over GAP_FACTOR mean periods.
+
+    The mean, not the median: log times are arrivals, and a node that takes its inputs on a
+    timer (the estimator, every 50 ms) publishes in bursts, whose median interval is
+    microseconds (a 70 Hz topic showed 2700 Hz and a gap every burst).
+    """
+    times = np.sort(times_s)
+    span = times[-1] - times[0] if len(times) > 1 else 0.0
+    if span <= 0:
+        return 0.0, 0
+    period = span / (len(times) - 1)
+    return 1.0 / period, int(np.sum(np.diff(times) > GAP_FACTOR * period))
 
 
 def _say_damage(reader: BagReader) -> None:

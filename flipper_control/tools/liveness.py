@@ -86,6 +86,10 @@ class LivenessWatch:
         return silent_nodes(self.watched, dict(self.last_heard), self.started, time.monotonic(),
                             self.stall_timeout_s, self.first_heartbeat_s)
 
+    def forget(self, names: tuple[str, ...]) -> None:
+        """Stop watching these nodes (their process ended, and the set runs on without it)."""
+        self.watched = [name for name in self.watched if name not in names]
+
     def all_heard(self) -> bool:
         """Tell whether every watched node has been heard at least once (the set is up)."""
         return set(self.watched) <= set(self.last_heard)
