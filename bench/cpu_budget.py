@@ -2,7 +2,7 @@
 
 Run: source scripts/env.sh && python bench/cpu_budget.py [--seconds 30] [--rate 50]
      [--no-record] [--no-foxglove] [--no-client] [--stress N] [--baseline REF]
-     [--compose servo_driver,gait_phase,estimator]
+     [--compose servo_driver,gait_phase,estimator | --no-compose]
 Starts bringup (mock, servo_driver, gait_phase, estimator, state_publisher, recorder,
 foxglove_server) with
 a continuous swim (flipper/start) at --rate Hz, one Foxglove client streaming (Foxglove's own,
@@ -83,8 +83,8 @@ def start_set(tree: Path, folder: Path, args) -> subprocess.Popen:
                '--params-file', str(params_file(tree, folder, args.rate))]
     if not args.record:
         options.append('--no-record')
-    if args.compose:
-        options += ['--compose', args.compose]
+    if tree == ROOT and args.compose is not None:   # the baseline runs its own default
+        options += ['--compose', args.compose] if args.compose else ['--no-compose']
     if '--foxglove-port' in help_text:
         options += ['--no-foxglove'] if not args.foxglove else ['--foxglove-port', '0']
     return subprocess.Popen([sys.executable, '-m', 'flipper_control.tools.bringup', *options],
@@ -180,6 +180,8 @@ def main() -> None:
     parser.add_argument('--no-client', dest='client', action='store_false')
     parser.add_argument('--stress', type=int, default=0, metavar='N')
     parser.add_argument('--compose', metavar='NODES', help="bringup's --compose (this tree)")
+    parser.add_argument('--no-compose', dest='compose', action='store_const', const='',
+                        help="bringup's --no-compose (this tree): every node apart")
     parser.add_argument('--baseline', default=BASELINE_REF, help="git ref; '' = none")
     args = parser.parse_args()
     os.environ.setdefault('ROS_DOMAIN_ID', '78')

@@ -50,7 +50,7 @@ FOXGLOVE_ADDRESS_FILE = 'foxglove_address'   # in the run folder: ws:// address,
 FOXGLOVE_DEFAULT_PORT = 8765   # Foxglove's default (as foxglove_bridge's)
 # --compose: the robot side in one flipper_container (docs/architecture.md, "Composition").
 COMPOSED = ('servo_driver', 'gait_phase', 'estimator')
-# By default the two consumers share one (0.85 of their CPU apart); the recorder's own end
+# By default the two consumers share one (about 0.88 of their CPU apart); the recorder's own end
 # (a full disk) ends it alone.
 CONSUMERS = ('estimator', 'recorder')
 COMPOSABLE = (*COMPOSED, 'recorder')
