@@ -51,8 +51,7 @@ def _tips(tree: KinematicTree, side: str, servo: float) -> dict[str, np.ndarray]
     """Toe tips in the flipper's own frame, from the forward kinematics."""
     poses = tree.link_poses({f'{side}_spread_servo': servo, f'{side}_swing': 0.37})
     pivot, rotation = poses[flipper_frame(side)]
-    return {toe: rotation.inv().apply(poses[toe_tip_frame(side, toe)][0] - pivot)
-            for toe in 'abcef'}
+    return {toe: rotation.T @ (poses[toe_tip_frame(side, toe)][0] - pivot) for toe in 'abcef'}
 
 
 @pytest.mark.parametrize('side', SIDES)
@@ -82,7 +81,7 @@ def test_the_flipper_face_meets_the_water_in_the_push_direction():
         pushed = tree.link_poses({f'{side}_swing': 0.3})[toe_tip_frame(side, 'c')][0]
         assert pushed[0] < still[0]
         _, rotation = tree.link_poses({})[flipper_frame(side)]
-        assert abs(rotation.apply([0.0, 1.0, 0.0])[0]) == pytest.approx(1.0)
+        assert abs((rotation @ [0.0, 1.0, 0.0])[0]) == pytest.approx(1.0)
 
 
 @pytest.mark.parametrize('text, message', [

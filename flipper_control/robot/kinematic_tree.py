@@ -147,11 +147,17 @@ class KinematicTree:
         return [t for t, j in zip(self.transforms(positions), self.joints)
                 if j.kind != 'fixed' and (j.mimic[0] if j.mimic else j.name) in positions]
 
-    def link_poses(self, positions: Mapping[str, float]) -> dict[str, tuple[NDArray, Rotation]]:
-        """Every link's position (m) and rotation in the root frame."""
-        poses = {self.root: (np.zeros(3), Rotation.identity())}
-        for transform in self.transforms(positions):
-            translation, rotation = poses[transform.parent]
-            poses[transform.child] = (translation + rotation.apply(transform.translation),
-                                      rotation * Rotation.from_quat(transform.rotation))
+    def link_poses(self, positions: Mapping[str, float]) -> dict[str, tuple[NDArray, NDArray]]:
+        """Every link's position (m) and rotation matrix (3x3) in the root frame.
+
+        Matrices, not scipy Rotations: a Rotation per link cost ten times the chain itself
+        (foxglove_server builds the membrane from this at scene_rate_hz).
+        """
+        transforms = self.transforms(positions)
+        local = Rotation.from_quat([t.rotation for t in transforms]).as_matrix()
+        poses = {self.root: (np.zeros(3), np.eye(3))}
+        for transform, matrix in zip(transforms, local):
+            position, rotation = poses[transform.parent]
+            poses[transform.child] = (position + rotation @ transform.translation,
+                                      rotation @ matrix)
         return poses

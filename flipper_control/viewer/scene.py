@@ -22,6 +22,7 @@ from foxglove.messages import (
     TriangleListPrimitive,
     Vector3,
 )
+import numpy as np
 
 from flipper_control.model.kinematics import SIDES
 from flipper_control.robot.description import (
@@ -77,8 +78,9 @@ class RobotScene:
         entities = []
         for side in SIDES:
             pivot_position, pivot_rotation = poses[flipper_frame(side)]
-            tips = [pivot_rotation.inv().apply(poses[toe_tip_frame(side, toe)][0]
-                                               - pivot_position) for toe in TOES]
+            # Into the flipper's frame: the inverse of a rotation matrix is its transpose.
+            tips = (np.array([poses[toe_tip_frame(side, toe)][0] for toe in TOES])
+                    - pivot_position) @ pivot_rotation
             points = []
             for near, far in zip(tips, tips[1:]):
                 points += [Point3(x=0.0, y=0.0, z=0.0), _point(near), _point(far)]
