@@ -157,8 +157,9 @@ class Lane:
     def start(self) -> 'Lane':
         """Start the thread: timers alone and off sim time tick on the monotonic clock.
 
-        Such a lane needs no wait set: a plain timed wait costs about half the CPU per tick
-        of rcl's (docs/benchmarks.md, "Round 5"), and the monotonic clock does not jump.
+        Such a lane needs no wait set: a plain timed wait costs less per tick than rcl's
+        (gait_phase: about 0.4 % of a core at 50 Hz, docs/benchmarks.md, "Round 5"), and
+        the monotonic clock does not jump.
         On sim time the timers are rcl timers, which follow /clock.
         """
         self._running = True
