@@ -12,6 +12,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import pytest
 from rclpy.action import ActionClient
+from rclpy.duration import Duration
 from rclpy.serialization import deserialize_message, serialize_message
 from ros_helpers import (
     DriverDiagnostics,
@@ -174,6 +175,9 @@ def test_recorder_picks_up_new_topics_and_exits_cleanly_on_sigterm(ros_node, tmp
                "the recorder's subscription matched")
     spin_until(ros_node, lambda: late.publish(String(data='hello')) or len(heard) >= 5, 10.0,
                'five more messages on the topic')
+    # Ours heard them inside this process; the recorder's reader has them once it acked
+    # (a fresh clone's run under load closed the bag before they had arrived).
+    assert late.wait_for_all_acked(Duration(seconds=10)), 'the recorder never acked'
     recorder.process.send_signal(signal.SIGTERM)
     assert recorder.process.wait(10) == 0
     assert 'bag closed' in recorder.output()
