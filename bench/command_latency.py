@@ -34,7 +34,7 @@ from flipper_control.hardware.mock_device import MockMaestro
 from flipper_control.hardware.mock_server import MockServer
 from flipper_control.hardware.protocol import Command
 from flipper_control.hardware.pty_port import PtyPort
-from flipper_control.hardware.realtime import make_process_realtime
+from flipper_control.hardware.realtime import make_process_realtime, normal_scheduling
 
 ROOT = Path(__file__).resolve().parents[1]
 CODES = 1500   # distinct swing targets cycled through
@@ -46,11 +46,6 @@ LOG = open(os.environ.get('FLIPPER_BENCH_LOG', os.devnull), 'w')   # the drivers
 def swing_for(index: int, joint) -> float:
     span = joint.angle_max_rad - joint.angle_min_rad
     return joint.angle_min_rad + span * (0.1 + 0.8 * (index % CODES) / CODES)
-
-
-def normal_scheduling() -> None:
-    """In a child: drop the measuring process's SCHED_FIFO (children compete normally)."""
-    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
 def steal_ticks() -> int:

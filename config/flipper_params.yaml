@@ -32,6 +32,7 @@
 /**/gait_phase:
   ros__parameters:
     rate: 50.0                      # flipper/command (Hz); PWM servos take a pulse every 20 ms
+    realtime_priority: 50           # SCHED_FIFO for the tick and its DDS threads, as the driver
     state_rate: 10.0
     default_preset: forward_85
 /**/estimator:

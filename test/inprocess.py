@@ -120,10 +120,11 @@ class InProcessGraph:
     def start(self, name: str, *ros_args: str, namespace: str = '') -> Node:
         """Build one of our nodes by executable name, with a process's --ros-args list.
 
-        The driver's realtime_priority is 0 here: it sets the scheduling of its whole process,
-        which in the rig is pytest (test_servo_driver.py checks it in a driver process).
+        realtime_priority is 0 here (the driver's, the gait's): it sets the scheduling of the
+        whole process, which in the rig is pytest (test_servo_driver.py and test_swim.py
+        check it in a node process).
         """
-        if name == 'servo_driver':
+        if name in ('servo_driver', 'gait_phase'):
             ros_args = (*ros_args, '-p', 'realtime_priority:=0')
         node = node_class(name)(namespace=namespace or None, context=self.context,
                                 cli_args=['--ros-args', *ros_args], use_global_arguments=False)

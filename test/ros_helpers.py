@@ -58,6 +58,12 @@ class NodeProcess:
 POLL_S = 0.05   # how often a wait re-checks a file another process writes
 
 
+def thread_policies(pid: int) -> list[int]:
+    """Return the scheduling policy (os.SCHED_*) of every thread of a process."""
+    return [os.sched_getscheduler(int(task.name))
+            for task in Path(f'/proc/{pid}/task').iterdir()]
+
+
 def wait_for(condition: Callable[[], object], timeout: float, what: str,
              action: Callable[[], object] | None = None):
     """Poll condition (calling action between polls) until truthy; return its value.

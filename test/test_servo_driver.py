@@ -19,6 +19,7 @@ from ros_helpers import (
     NodeProcess,
     spin_until,
     spin_until_future,
+    thread_policies,
     wait_for_output,
     wait_for_path,
     wait_for_service,
@@ -444,18 +445,15 @@ def test_sigint_parks_then_stops_pulses(process_rig):
         'no park before the pulses stopped'
 
 
-def _policies(pid: int) -> set[int]:
-    return {os.sched_getscheduler(int(task.name)) for task in Path(f'/proc/{pid}/task').iterdir()}
-
-
 @pytest.mark.skipif(os.geteuid() != 0, reason='SCHED_FIFO needs root or CAP_SYS_NICE')
 def test_the_shipped_params_run_every_driver_thread_sched_fifo(process_rig):
     # The threads made after the node (the I/O thread, the lane) inherit the policy.
     pid = process_rig.driver_process.process.pid
-    assert _policies(pid) == {os.SCHED_FIFO}
+    assert set(thread_policies(pid)) == {os.SCHED_FIFO}
     assert {os.sched_getparam(int(task.name)).sched_priority
             for task in Path(f'/proc/{pid}/task').iterdir()} == {50}
-    assert 'SCHED_FIFO priority 50 on every driver thread' in process_rig.driver_process.output()
+    assert 'SCHED_FIFO priority 50 on every thread of servo_driver' in \
+        process_rig.driver_process.output()
     process_rig.hold(1.0, 1.0, 0.2, lambda: process_rig.near(left_spread_servo=0.5), 10.0,
                      'a command through the realtime driver')
 
@@ -467,7 +465,7 @@ def test_without_the_privilege_the_driver_says_so_and_runs_with_normal_schedulin
                       '-p', f'port:={tmp_path / "no_device"}']) as driver:
         wait_for_output(driver, 'realtime_priority 50 not applied (PermissionError', 30.0)
         assert 'grant CAP_SYS_NICE or an rtprio limit' in driver.output()
-        assert _policies(driver.process.pid) == {os.SCHED_OTHER}
+        assert set(thread_policies(driver.process.pid)) == {os.SCHED_OTHER}
         assert driver.process.poll() is None
         assert driver.stop() == 0
         assert 'Traceback' not in driver.output()

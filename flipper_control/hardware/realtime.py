@@ -21,6 +21,11 @@ def make_process_realtime(priority: int) -> str | None:
     return None
 
 
+def normal_scheduling() -> None:
+    """Put the calling thread back on SCHED_OTHER (work that must not preempt at RT)."""
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
 def realtime_refusal(priority: int) -> str | None:
     """Say why SCHED_FIFO at priority would be refused to this process, or None.
 

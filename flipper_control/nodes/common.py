@@ -34,6 +34,7 @@ import yaml
 
 from flipper_control.dds import configure_dds, DiscoveryError
 from flipper_control.hardware.pty_port import mock_link_path
+from flipper_control.hardware.realtime import make_process_realtime
 from flipper_control.namespace import frame_id, robot_name
 from flipper_control.nodes import STOP_REQUESTED
 from flipper_control.stop_signals import STOP_SIGNALS
@@ -43,6 +44,34 @@ T = TypeVar('T')
 # The parameter of every node that runs the model (estimator, gait_phase, mock_hardware).
 GEOMETRY_OVERLAY_HELP = ('geometry overlay YAML of fitted constants over the geometry file '
                          '(flipper_model fit --out); empty = none')
+
+
+def declare_realtime_priority(node: Node) -> None:
+    """Declare realtime_priority (the control path's nodes: servo_driver, gait_phase)."""
+    node.declare_parameter('realtime_priority', 0, describe(
+        'SCHED_FIFO priority of this process (DDS, executor and lane threads); needs root, '
+        'CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling; 0 = off',
+        True, int_range=(0, 99)))
+
+
+def apply_realtime_priority(node: Node) -> None:
+    """Make every thread of the process SCHED_FIFO at the node's realtime_priority.
+
+    The threads made afterwards inherit it. Refused (no privilege), the node says so once
+    and runs on with normal scheduling.
+    """
+    priority = node.get_parameter('realtime_priority').value
+    if not priority:
+        return
+    failure = make_process_realtime(priority)
+    if failure:
+        node.get_logger().warn(
+            f'realtime_priority {priority} not applied ({failure}): running with normal '
+            'scheduling; grant CAP_SYS_NICE or an rtprio limit (docs/hardware.md), or set '
+            'realtime_priority 0')
+    else:
+        node.get_logger().info(f'SCHED_FIFO priority {priority} on every thread of '
+                               f'{node.get_name()}')
 
 
 def describe(description: str, read_only: bool = False, float_range: tuple | None = None,

@@ -30,11 +30,14 @@ from flipper_control.gait.params import (
 from flipper_control.gait.steering import adapt_to_current, TWIST_DEADBAND, TwistMap
 from flipper_control.hardware.calibration import load_calibration
 from flipper_control.hardware.errors import CalibrationError
+from flipper_control.hardware.realtime import normal_scheduling
 from flipper_control.model.errors import ModelError
 from flipper_control.model.geometry import load_geometry
 from flipper_control.model.stroke import predict_swim
 from flipper_control.nodes.common import (
+    apply_realtime_priority,
     ConfigurationError,
+    declare_realtime_priority,
     describe,
     ESTOP_STATE_TOPIC,
     GEOMETRY_OVERLAY_HELP,
@@ -105,7 +108,10 @@ class GaitPhase(Node):
         self.declare_parameter('geometry_overlay', '', describe(GEOMETRY_OVERLAY_HELP, True))
         self.declare_parameter('default_preset', 'forward_85', describe(
             'preset used by flipper/start and cmd_vel before any set_gait'))
+        declare_realtime_priority(self)
         self.params = read_parameters(self, GaitParameters)
+        # Before any thread of ours: the lane inherits SCHED_FIFO, the predictor drops it.
+        apply_realtime_priority(self)
         self.base_frame = robot_frame(self, BASE_FRAME)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._load_config()
@@ -123,8 +129,9 @@ class GaitPhase(Node):
         self.lock = threading.RLock()
         self._wakeup = Future()   # the Swim goal's coroutine awaits it (_wake_goal)
         self._goal_events = 0
-        # The stroke model takes ~0.1 s: never on the control timer's thread of work.
-        self._predictor = ThreadPoolExecutor(max_workers=1)
+        # The stroke model takes ~0.1 s: never on the control timer's thread of work, and
+        # never at SCHED_FIFO (realtime_priority), where it would hold a core from the rest.
+        self._predictor = ThreadPoolExecutor(max_workers=1, initializer=normal_scheduling)
         self._twist_map = self._predictor.submit(TwistMap.build, self.geometry, self.requested,
                                                  self.limits)
         self._command = FlipperCommand()   # refilled at every tick (a publish serializes it)

@@ -31,11 +31,12 @@ from flipper_control.hardware.driver_io import DriverIO
 from flipper_control.hardware.errors import CalibrationError, MaestroError
 from flipper_control.hardware.protocol import error_names
 from flipper_control.hardware.pty_port import MOCK_LINK
-from flipper_control.hardware.realtime import make_process_realtime
 from flipper_control.hardware.serial_link import BAUD_RANGE, SerialLink
 from flipper_control.namespace import DRIVER_STATUS_SUFFIX
 from flipper_control.nodes.common import (
+    apply_realtime_priority,
     declare_executor,
+    declare_realtime_priority,
     describe,
     ESTOP_REQUEST_TOPIC,
     ESTOP_SERVICE_QOS,
@@ -76,7 +77,6 @@ class DriverParameters:
     estop_lock_timeout_s: float
     command_max_age_s: float
     park_s: float
-    realtime_priority: int
     autostart: bool
     require_estop_lock: bool
 
@@ -114,7 +114,7 @@ class ServoDriver(LifecycleNode):
         # Twice a second: bringup takes diagnostics as the driver's heartbeat (1 s to stall).
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._diagnostics, clock=self.steady)
         self.commands = self._command_lane()
-        self._apply_realtime(self.params.realtime_priority)
+        apply_realtime_priority(self)
         if self.params.autostart:
             self._autostart_timer = self.create_timer(0.01, self._autostart_once,
                                                       clock=self.steady)
@@ -154,27 +154,13 @@ class ServoDriver(LifecycleNode):
         declare('park_s', 0.5, describe(
             'deactivate / shutdown: hold the safe pose this long, then stop pulses', True,
             float_range=(0.0, 5.0)))
-        declare('realtime_priority', 0, describe(
-            'SCHED_FIFO priority of the driver process (DDS, executor and I/O threads); needs '
-            'root or CAP_SYS_NICE; 0 = off', True, int_range=(0, 99)))
+        declare_realtime_priority(self)
         declare('require_estop_lock', self.get_parameter('port').value != '', describe(
             'refuse activation, so pulses, until an estop_lock (flipperctl deadman) is heard; '
             "default true with a real port, false on the mock (port '')", True))
         declare('autostart', False, describe(
             'configure and activate at start, retrying configure every second until it works',
             True))
-
-    def _apply_realtime(self, priority: int) -> None:
-        if not priority:
-            return
-        failure = make_process_realtime(priority)
-        if failure:
-            self.get_logger().warn(
-                f'realtime_priority {priority} not applied ({failure}): running with normal '
-                'scheduling; grant CAP_SYS_NICE or an rtprio limit (docs/operating.md), or set '
-                'realtime_priority 0')
-        else:
-            self.get_logger().info(f'SCHED_FIFO priority {priority} on every driver thread')
 
     def _autostart_once(self) -> None:
         """Configure and activate; on failure stay unconfigured and retry (port may appear).
