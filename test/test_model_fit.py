@@ -239,8 +239,12 @@ def test_a_bag_of_the_perturbed_mock_fits_its_constants_and_the_overlay_predicts
     default_x, fitted_x = (track_poses(g, held_out)[0, -1] for g in (geometry, fitted))
     print(f'held-out forward_155 x 3: mock {measured * 100:.2f} cm; the model on its shafts '
           f'{default_x * 100:.2f} cm with the default geometry, {fitted_x * 100:.2f} cm fitted')
-    assert abs(fitted_x - measured) < 0.2 * abs(default_x - measured)
     assert abs(fitted_x - measured) < 0.01 * abs(measured)
+    # And five times closer than the default wherever the default misses by more than that:
+    # a straight swim can hide the perturbation (more body drag, more thrust), and in fresh
+    # clone 87 the default came within 0.3 mm of 82 mm (the constants were recovered above).
+    if abs(default_x - measured) > 0.01 * abs(measured):
+        assert abs(fitted_x - measured) < 0.2 * abs(default_x - measured)
 
 
 def _record(graph, probe, reset, odometry: list, bag: Path, swim) -> Path:

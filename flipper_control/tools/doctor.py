@@ -172,9 +172,10 @@ def check_realtime(params_file: Path) -> Check:
     refusal = realtime_refusal(priority)
     if refusal:
         return Check('realtime scheduling', None, (
-            f'realtime_priority {priority} will be refused ({refusal}): the driver runs with '
-            'normal scheduling, and a busy host delays its commands; to grant it: an rtprio '
-            'limit in /etc/security/limits.conf or CAP_SYS_NICE (docs/hardware.md)'))
+            f'realtime_priority {priority} will be refused ({refusal}): the driver and the '
+            'gait run with normal scheduling, and a busy host delays their commands; to grant '
+            'it: an rtprio limit in /etc/security/limits.conf or CAP_SYS_NICE '
+            '(docs/hardware.md)'))
     return Check('realtime scheduling', True, f'SCHED_FIFO {priority} permitted')
 
 
