@@ -191,18 +191,21 @@ class Supervisor:
                 f'{last_log_line(log)} (log: {log})')
 
     def failure(self) -> str | None:
-        """Say which child died or stalled (and why, as far as bringup can tell), or None."""
+        """Say which required child died or stalled (and why, as far as bringup can tell)."""
         dead = self.dead()
         if dead:
             return self.exit_line(dead[0])
-        stalled = self.watch.stalled() if self.watch else []
+        stalled = self.stalled(optional=False)
         if stalled:
             (name, silent), others = stalled[0], [n for n, _ in stalled[1:]]
-            topics = ', '.join(topic for topic, _ in HEARTBEATS[name])
             also = f'; silent since too: {", ".join(others)}' if others else ''
-            return (f'{name} stalled: nothing on {topics} for {silent:.1f} s (its process is '
-                    f'alive but not working){also}; stopping the node set')
+            return f'{stall_line(name, silent)}{also}; stopping the node set'
         return None
+
+    def stalled(self, optional: bool) -> list[tuple[str, float]]:
+        """Return the stalled nodes of the optional (or required) children, longest first."""
+        of_kind = {n for c in self.members if c.optional == optional for n in c.nodes}
+        return [(n, s) for n, s in (self.watch.stalled() if self.watch else []) if n in of_kind]
 
     def stop(self) -> dict[str, int]:
         codes = {}
@@ -225,6 +228,13 @@ class Supervisor:
             if running and 'servo_driver' in group:
                 time.sleep(STOP_SETTLE_S)
         return codes
+
+
+def stall_line(name: str, silent: float) -> str:
+    """Say that a node's heartbeat topics fell silent (its process alive)."""
+    topics = ', '.join(topic for topic, _ in HEARTBEATS[name])
+    return (f'{name} stalled: nothing on {topics} for {silent:.1f} s (its process is alive '
+            'but not working)')
 
 
 def _wait_for_path(path: Path, timeout: float, supervisor: Supervisor, stop: dict) -> bool:
@@ -364,6 +374,10 @@ def _supervise(supervisor: Supervisor, stop: dict) -> int:
                 supervisor.watch.forget(child.nodes)   # its silence is said, not a stall
                 print(f'bringup: {supervisor.exit_line(child)}; the robot runs on without it',
                       file=sys.stderr, flush=True)
+        for name, silent in supervisor.stalled(optional=True):   # said once, then not watched
+            supervisor.watch.forget((name,))
+            print(f'bringup: {stall_line(name, silent)}; the robot runs on without it',
+                  file=sys.stderr, flush=True)
         if not shown and (address := foxglove_address(supervisor.log_dir.parent)):
             shown = True
             print(f'bringup: Foxglove live view at {address} (Foxglove: Open connection -> '
