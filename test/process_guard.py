@@ -51,7 +51,15 @@ def session_processes(background: bool = False) -> dict[int, str]:
     return found
 
 
-_before: dict[int, str] = {}
+_before: dict[int, int | None] = {}   # pid -> start time of the processes before the test
+
+
+def _started_at(pid: int) -> int | None:
+    """Return a process's start time (ticks since boot): a reused pid is another process."""
+    try:
+        return int(Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[19])
+    except (OSError, IndexError, ValueError):
+        return None
 _pending: dict[int, tuple[str, str]] = {}   # pid -> (test that started it, command line)
 
 
@@ -66,7 +74,7 @@ def _kill(pids) -> None:
 @pytest.hookimpl(wrapper=True, tryfirst=True)
 def pytest_runtest_setup(item: pytest.Item):
     _before.clear()
-    _before.update(session_processes())
+    _before.update({pid: _started_at(pid) for pid in session_processes()})
     return (yield)
 
 
@@ -75,7 +83,7 @@ def pytest_runtest_teardown(item: pytest.Item, nextitem: pytest.Item | None):
     result = yield
     alive = session_processes()
     for pid, cmdline in alive.items():
-        if pid not in _before and pid not in _pending:
+        if pid not in _pending and (pid not in _before or _before[pid] != _started_at(pid)):
             _pending[pid] = (item.nodeid, cmdline)
     module_ends = nextitem is None or nextitem.module is not item.module
     overdue = {pid: started for pid, started in _pending.items()
