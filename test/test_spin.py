@@ -56,6 +56,9 @@ def _spin_until(context: Context, kind: type, end) -> float:
         end(node, write_end)
         spinner.join(5.0)
         assert not spinner.is_alive(), 'the spin did not end'
+        # Detached: destroy_node must not wake the shut-down executor (the spin's futures
+        # keep it alive; rclpy's events executor once blocked there with the GIL held).
+        assert node.executor is None
         return time.monotonic() - started
     finally:
         node.destroy_node()

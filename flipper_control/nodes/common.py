@@ -549,7 +549,7 @@ def _spin(nodes: list[Node], stop: threading.Event, wakeup: int, ended: list[Nod
         while nodes[0].context.ok() and not stop.is_set():
             wake.renew()   # before the check: a Done set from here on ends the next wait
             for node in [n for n in nodes if n not in ended and _is_done(n)]:
-                executor.remove_node(node)
+                node.executor = None   # Node's setter: removed, and its reference dropped
                 _own_finish(node)
                 ended.append(node)
             if len(ended) == len(nodes):
@@ -559,6 +559,11 @@ def _spin(nodes: list[Node], stop: threading.Event, wakeup: int, ended: list[Nod
             executor.spin_once_until_future_complete(wake.ended, timeout_sec=SPIN_PERIOD_S)
     finally:
         wake.close()
+        # Detach the nodes first: the spin's futures keep the executor alive, and a node
+        # still holding it wakes it in destroy_node, which once blocked in rclpy's events
+        # executor, shut down, with the GIL held (fresh clone 92: the recorder exit 1).
+        for node in nodes:
+            node.executor = None
         executor.shutdown(timeout_sec=1.0)
 
 
