@@ -123,3 +123,31 @@ def test_a_composed_nodes_done_ends_it_alone_and_the_others_spin_on(context, kin
             node.destroy_node()
         os.close(read_end)
         os.close(write_end)
+
+
+def test_the_spins_wait_future_does_not_grow_with_each_turn(context, monkeypatch):
+    # rclpy adds a callback to the future at every spin_once_until_future_complete: one
+    # future for the whole spin grew by a callback a turn (301 after 3 s at 100 Hz).
+    from flipper_control.nodes import common
+
+    wakes = []
+    renew = common._SignalWake.renew
+    monkeypatch.setattr(common._SignalWake, 'renew',
+                        lambda self: wakes.append(self) or renew(self))
+    node = Ticking(context)
+    stop, (read_end, write_end) = threading.Event(), os.pipe()
+    spinner = threading.Thread(target=_spin, args=([node], stop, read_end, []))
+    try:
+        spinner.start()
+        deadline = time.monotonic() + 5.0
+        while node.ticks < 30 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert node.ticks >= 30
+        assert len(wakes[-1].ended._callbacks) <= 1
+        os.write(write_end, b'\0')
+        spinner.join(5.0)
+        assert not spinner.is_alive()
+    finally:
+        node.destroy_node()
+        os.close(read_end)
+        os.close(write_end)

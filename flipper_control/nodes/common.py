@@ -467,10 +467,14 @@ class _SignalWake:
                 self._executor.wake()
 
     def renew(self) -> None:
-        """Wait afresh: a node's Done ended the last wait, and the others spin on."""
+        """Give the next wait a fresh future, at every turn of the spin.
+
+        rclpy's spin_once_until_future_complete adds a callback to the future at each call:
+        one future for the whole spin grew by one a turn (a node's memory, without end), and
+        a node's Done, which ended the last wait, must not end the next.
+        """
         with self._lock:
-            if self.ended.done():
-                self.ended = Future()
+            self.ended = Future()
 
     def close(self) -> None:
         with self._lock:
@@ -548,6 +552,8 @@ def _spin(nodes: list[Node], stop: threading.Event, wakeup: int, ended: list[Nod
     try:
         while nodes[0].context.ok() and not stop.is_set():
             wake.renew()   # before the check: a Done set from here on ends the next wait
+            if stop.is_set():   # the stop signal's end went to the future just replaced
+                break
             for node in [n for n in nodes if n not in ended and _is_done(n)]:
                 node.executor = None   # Node's setter: removed, and its reference dropped
                 _own_finish(node)
