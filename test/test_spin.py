@@ -95,9 +95,14 @@ class Ticking(Node):
         self.ticks += 1
 
 
-@pytest.mark.parametrize('kind', [Finishing, FinishingOnEvents])
-def test_a_composed_nodes_done_ends_it_alone_and_the_others_spin_on(context, kind):
-    finishing, ticking = kind(context), Ticking(context)
+class TickingOnEvents(Ticking):
+    EVENTS_EXECUTOR = True   # with FinishingOnEvents: the events executor for both
+
+
+@pytest.mark.parametrize('kind, other', [(Finishing, Ticking),
+                                         (FinishingOnEvents, TickingOnEvents)])
+def test_a_composed_nodes_done_ends_it_alone_and_the_others_spin_on(context, kind, other):
+    finishing, ticking = kind(context), other(context)
     finishing.finish = lambda: finished.append(time.monotonic())
     finished, ended = [], []
     stop, (read_end, write_end) = threading.Event(), os.pipe()
