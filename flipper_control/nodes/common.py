@@ -437,6 +437,22 @@ class Done(threading.Event):
             wake()
 
 
+class _SpinEnd(Future):
+    """The future a spin waits on, holding only the newest of the executor's callbacks.
+
+    rclpy's spin_once_until_future_complete adds a wake callback to it at every call: one
+    future for a node's life grew by one a turn (301 after 3 s at 100 Hz), without end.
+    """
+
+    _newest: Callable | None = None
+
+    def add_done_callback(self, callback: Callable) -> None:
+        previous, self._newest = self._newest, callback
+        if previous is not None:
+            self.remove_done_callback(previous)
+        super().add_done_callback(callback)
+
+
 class _SignalWake:
     """End the spin from a thread when a stop signal arrives (or a node's Done is set).
 
@@ -450,7 +466,7 @@ class _SignalWake:
 
     def __init__(self, executor, read_end: int, stop: threading.Event) -> None:
         self._executor, self._read_end, self._stop = executor, read_end, stop
-        self.ended = Future()
+        self.ended = _SpinEnd()
         self._lock = threading.Lock()
         threading.Thread(target=self._watch, name='stop-signal', daemon=True).start()
 
@@ -467,14 +483,15 @@ class _SignalWake:
                 self._executor.wake()
 
     def renew(self) -> None:
-        """Give the next wait a fresh future, at every turn of the spin.
+        """Wait afresh: a node's Done ended the last wait, and the others spin on.
 
-        rclpy's spin_once_until_future_complete adds a callback to the future at each call:
-        one future for the whole spin grew by one a turn (a node's memory, without end), and
-        a node's Done, which ended the last wait, must not end the next.
+        Only then: the executor keeps its wait across turns while the future is the same
+        (a new one each turn made it wait anew, and a guard condition it had seen was lost:
+        Swim goals that never ended, fresh clone 94).
         """
         with self._lock:
-            self.ended = Future()
+            if self.ended.done():
+                self.ended = _SpinEnd()
 
     def close(self) -> None:
         with self._lock:
@@ -552,8 +569,6 @@ def _spin(nodes: list[Node], stop: threading.Event, wakeup: int, ended: list[Nod
     try:
         while nodes[0].context.ok() and not stop.is_set():
             wake.renew()   # before the check: a Done set from here on ends the next wait
-            if stop.is_set():   # the stop signal's end went to the future just replaced
-                break
             for node in [n for n in nodes if n not in ended and _is_done(n)]:
                 node.executor = None   # Node's setter: removed, and its reference dropped
                 _own_finish(node)
