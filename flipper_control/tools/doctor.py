@@ -4,7 +4,7 @@ Each failing line comes with its fix. Checks: the Maestro's command port found, 
 character device we may open, the device answering Get Errors (serial mode, baud), its
 error register, its channel count against the calibration, the Maestro's own serial
 timeout, the calibration file, the ROS discovery settings, realtime scheduling for the
-driver. Plain Python, no ROS graph: it
+driver and the gait. Plain Python, no ROS graph: it
 runs before bringup, and over SSH.
 """
 
