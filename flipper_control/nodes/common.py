@@ -441,7 +441,7 @@ class _SpinEnd(Future):
     """The future a spin waits on, holding only the newest of the executor's callbacks.
 
     rclpy's spin_once_until_future_complete adds a wake callback to it at every call: one
-    future for a node's life grew by one a turn (301 after 3 s at 100 Hz), without end.
+    future for a node's life grew by one a turn, without end (test_spin.py).
     """
 
     _newest: Callable | None = None
