@@ -32,6 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / 'test'), str(ROOT / 'bench')]
 from baseline import stress, worktree  # noqa: E402
 from foxglove_peer import FoxgloveClient  # noqa: E402
+from flipper_control.tools.bringup import foxglove_address  # noqa: E402
 
 TICK = os.sysconf('SC_CLK_TCK')
 BASELINE_REF = 'aa09e70'   # main when this round started (before the live view and the budget)
@@ -96,11 +97,14 @@ def _env(tree: Path) -> dict:
     return {**os.environ, 'PYTHONPATH': f'{tree}:{os.environ.get("PYTHONPATH", "")}'}
 
 
-def _client(folder: Path):
-    addresses = [p for p in folder.glob('run-*/foxglove_address') if p.stat().st_size]
-    if not addresses:
-        return None
-    client = FoxgloveClient(addresses[0].read_text().splitlines()[0])
+def _client(folder: Path, timeout: float = 30.0):
+    """A Foxglove client streaming the set's topics (SystemExit if the server never serves)."""
+    deadline = time.monotonic() + timeout
+    while not (addresses := [a for run in folder.glob('run-*') if (a := foxglove_address(run))]):
+        if time.monotonic() > deadline:
+            raise SystemExit(f'cpu_budget: no Foxglove address in {folder} after {timeout:g} s')
+        time.sleep(0.1)
+    client = FoxgloveClient(addresses[0])
     client.wait_for(lambda: set(STREAMED) <= client.channels().keys(), 30.0, 'channels')
     for topic in (*STREAMED, '/tf', '/flipper/membrane'):
         client.send('subscribe', topic=topic, raw=True)
