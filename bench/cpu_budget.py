@@ -32,6 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / 'test'), str(ROOT / 'bench')]
 from baseline import stress, worktree  # noqa: E402
 from foxglove_peer import FoxgloveClient  # noqa: E402
+
 from flipper_control.tools.bringup import foxglove_address  # noqa: E402
 
 TICK = os.sysconf('SC_CLK_TCK')
@@ -98,7 +99,7 @@ def _env(tree: Path) -> dict:
 
 
 def _client(folder: Path, timeout: float = 30.0):
-    """A Foxglove client streaming the set's topics (SystemExit if the server never serves)."""
+    """Return a Foxglove client streaming the set's topics (SystemExit if none serves)."""
     deadline = time.monotonic() + timeout
     while not (addresses := [a for run in folder.glob('run-*') if (a := foxglove_address(run))]):
         if time.monotonic() > deadline:

@@ -81,3 +81,32 @@ def test_a_late_lane_timer_skips_the_ticks_it_missed_instead_of_bursting(owner, 
     after = [t for t in calls[slow_end + 1:] if t is not None]
     returned = calls[slow_end - 1] + 0.1
     assert sum(t < returned + 0.01 for t in after) <= 2, [t - returned for t in after]
+
+
+@pytest.mark.parametrize('with_subscription', [False, True], ids=['monotonic', 'wait set'])
+def test_a_paused_lane_calls_no_timer_until_resumed(owner, probe, with_subscription):
+    # foxglove_server pauses its forward lane while no client watches: no wake-ups then.
+    import time
+
+    ticks = []
+    lane = Lane(owner, 'paused')
+    lane.timer(0.01, lambda: ticks.append(time.monotonic()))
+    if with_subscription:   # a subscription puts the timers on the wait set's path
+        lane.subscribe(Float64, 'lane_paused', lambda _: None, 10)
+    lane.pause()
+    lane.start()
+    try:
+        spin_until(probe, lambda: lane._thread.is_alive(), 5.0, 'the lane thread')
+        time.sleep(0.1)   # ten periods in which a paused lane must not tick
+        assert ticks == [] and lane.paused
+        resumed = time.monotonic()
+        lane.resume()
+        spin_until(probe, lambda: len(ticks) >= 3, 5.0, 'ticks after resume')
+        assert ticks[0] >= resumed
+        lane.pause()
+        paused = time.monotonic()
+        time.sleep(0.1)
+        assert sum(t > paused + 0.005 for t in ticks) == 0, 'a tick after pause'
+    finally:
+        lane.close()
+    assert not lane._thread.is_alive()

@@ -162,7 +162,8 @@ class Lane:
     lane's entities and a guard condition only, as rclpy.wait_for_message does, and calls
     back in order. Callbacks run on the thread: what they touch must be safe beside the
     node's executor. An exception in one is logged and the lane goes on (the driver's
-    watchdog stays armed). Add entities, then start(); close() ends it.
+    watchdog stays armed). Add entities, then start(); pause() and resume() stop and
+    restart its timers (foxglove_server while no client watches); close() ends it.
     """
 
     def __init__(self, node: Node, name: str) -> None:
@@ -172,8 +173,9 @@ class Lane:
         self._subscriptions: list = []   # rclpy's, each with its callback
         self._periodic: list[tuple[float, Callable, object]] = []   # period s, callback, clock
         self._timers: list = []   # rcl timers, made at start() on the wait set's path
-        self._closing = threading.Event()   # wakes the monotonic path's wait at close
+        self._changed = threading.Event()   # wakes the monotonic path's wait: close, pause
         self._running = False
+        self._paused = False
         self._thread: threading.Thread | None = None
 
     def subscribe(self, msg_type, topic: str, callback: Callable, qos) -> None:
@@ -197,6 +199,8 @@ class Lane:
         if not monotonic:
             self._timers = [self.node.create_timer(period_s, callback, clock=clock)
                             for period_s, callback, clock in self._periodic]
+            for timer in self._timers if self._paused else ():
+                timer.cancel()
         self._thread = threading.Thread(target=self._tick if monotonic else self._run,
                                         name=f'{self._name}-lane', daemon=True)
         self._thread.start()
@@ -210,8 +214,12 @@ class Lane:
         due = [time.monotonic() + period_s for period_s, *_ in self._periodic]
         while self._running and self.node.context.ok():
             index = min(range(len(due)), key=due.__getitem__)
-            if self._closing.wait(max(0.0, due[index] - time.monotonic())):
-                break
+            paused = self._paused   # read before the wait: a change after it sets _changed
+            if self._changed.wait(None if paused else max(0.0, due[index] - time.monotonic())):
+                self._changed.clear()
+                if paused and not self._paused:   # resumed: a full period to the next call
+                    due = [time.monotonic() + period_s for period_s, *_ in self._periodic]
+                continue
             period_s, callback, _ = self._periodic[index]
             late_periods = (time.monotonic() - due[index]) // period_s
             due[index] += period_s * (1 + max(0.0, late_periods))
@@ -261,6 +269,25 @@ class Lane:
                 f'{type(error).__name__} in the {self._name} lane: {error}',
                 throttle_duration_sec=2.0)
 
+    def pause(self) -> None:
+        """Stop calling the timers' callbacks (no wake-ups) until resume()."""
+        self._set_paused(True)
+
+    def resume(self) -> None:
+        self._set_paused(False)
+
+    def _set_paused(self, paused: bool) -> None:
+        if paused == self._paused:
+            return
+        self._paused = paused
+        for timer in self._timers:
+            timer.cancel() if paused else timer.reset()
+        self._changed.set()
+
+    @property
+    def paused(self) -> bool:
+        return self._paused
+
     @property
     def closed(self) -> bool:
         return not self._running
@@ -273,19 +300,20 @@ class Lane:
         if not self._running:
             return
         self._running = False
-        self._closing.set()
+        self._changed.set()
         self._wake.trigger()
         if self._thread is not None:
             self._thread.join(timeout=TEARDOWN_BOUND_S)
         self.node.destroy_node()
 
 
-def arrival_ns(node: Node, info: dict) -> int:
+def arrival_ns(node: Node, info: dict, sim_time: bool | None = None) -> int:
     """Return when a taken message arrived (ns).
 
     DDS's receive time; under sim time the node clock's now (replayed bags carry their time).
+    sim_time: the node's use_sim_time, when the caller has read it once for many messages.
     """
-    if node.get_parameter('use_sim_time').value:
+    if node.get_parameter('use_sim_time').value if sim_time is None else sim_time:
         return node.get_clock().now().nanoseconds
     return info.get('received_timestamp') or time.time_ns()
 

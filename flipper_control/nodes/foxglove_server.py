@@ -34,6 +34,7 @@ from flipper_control.nodes.common import (
     describe,
     ESTOP_REQUEST_TOPIC,
     ESTOP_SERVICE_QOS,
+    Lane,
     polled_node,
     qos_for,
     read_parameters,
@@ -122,6 +123,8 @@ class FoxgloveServer(Node):
                 ESTOP_SERVICE_QOS if topic == ESTOP_REQUEST_TOPIC else QUEUE_DEPTH)
             for topic in params.client_publish_topics}
         self.forwarding: dict = {}
+        # The forward lane reads what the executor's discovery and client watches change.
+        self._forwarding_lock = threading.RLock()
         self._waiting, self._waiting_lock = 0, threading.Lock()   # calls in _wait_for_answer
         self.topic_types: dict[str, str] = {}
         self.scene_joints = None   # joint_states for the membrane, while a client watches it
@@ -148,10 +151,14 @@ class FoxgloveServer(Node):
             self.create_subscription(Clock, '/clock', lambda message: self.view.broadcast_time(
                 message.clock.sec * 1_000_000_000 + message.clock.nanosec), 10)
         self.create_timer(params.discovery_period_s, self._discover)
-        steady = NodeClock(clock_type=ClockType.STEADY_TIME)
-        self.forward_timer = self.create_timer(params.forward_period_s, self._forward,
-                                               clock=steady)
+        # Forwarding on a lane of its own: the executor, which rebuilds its wait set from
+        # every service and client at each wake-up, then wakes for discovery and calls only.
+        self.forwarder = Lane(self, 'forward')
+        self.forwarder.timer(params.forward_period_s, self._forward,
+                             NodeClock(clock_type=ClockType.STEADY_TIME))
+        self.forwarder.pause()
         self._discover()
+        self.forwarder.start()
         self._announce()
 
     def _check(self, params: FoxgloveParameters) -> None:
@@ -176,7 +183,12 @@ class FoxgloveServer(Node):
 
     # Graph -> Foxglove.
     def _discover(self) -> None:
-        graph = dict(self.get_topic_names_and_types())
+        with self._forwarding_lock:
+            self._discover_topics(dict(self.get_topic_names_and_types()))
+        self._sync_services()
+        self.remote_parameters.sync_nodes()
+
+    def _discover_topics(self, graph: dict[str, list[str]]) -> None:
         for topic in self.view.topics - set(graph):
             self.view.remove_topic(topic)
             self._unsubscribe(topic)
@@ -195,8 +207,6 @@ class FoxgloveServer(Node):
             self.view.add_topic(topic, types[0], latched)
             self.topic_types[topic] = types[0]
         self._sync_subscriptions()
-        self._sync_services()
-        self.remote_parameters.sync_nodes()
         self._forward_topics(self.view.latched_topics)   # rare, kept for late clients
 
     def _sync_services(self) -> None:
@@ -210,7 +220,10 @@ class FoxgloveServer(Node):
 
     def _sync_subscriptions(self) -> None:
         """Subscribe in ROS to what clients watch (and latched topics); drop the rest."""
-        wanted = self.view.wanted_topics()
+        with self._forwarding_lock:
+            self._sync_forwarding(self.view.wanted_topics())
+
+    def _sync_forwarding(self, wanted: set[str]) -> None:
         for topic in set(self.forwarding) - wanted:
             self._unsubscribe(topic)
         for topic in (wanted & self.view.topics) - set(self.forwarding):
@@ -222,25 +235,26 @@ class FoxgloveServer(Node):
         self._sync_scene(bool(wanted & self.scene_topics))
         watched = bool(set(self.forwarding) - self.view.latched_topics
                        or self.scene_joints is not None)
-        if watched and self.forward_timer.is_canceled():
-            self.forward_timer.reset()
-        elif not watched:
-            self.forward_timer.cancel()   # no wake-ups while no client watches
+        if watched:
+            self.forwarder.resume()
+        else:
+            self.forwarder.pause()   # no wake-ups while no client watches
 
     def _forward_topics(self, topics) -> None:
         """Send what arrived on these forwarded topics, as it came, stamped on arrival."""
+        sim_time = self.get_parameter('use_sim_time').value
         for topic in topics:
             subscription = self.forwarding.get(topic)
             for data, info in take_all(subscription, raw=True) if subscription else ():
-                self.view.forward(topic, data, arrival_ns(self, info))
+                self.view.forward(topic, data, arrival_ns(self, info, sim_time))
 
     def _forward(self) -> None:
-        """Forward every watched topic, then the membrane from the newest joints (the timer)."""
-        self._forward_topics(list(self.forwarding))
-        if self.scene_joints is not None:
-            taken = take_all(self.scene_joints)
-            if taken:
-                self._on_joints(taken[-1][0])   # the newest pose is the scene
+        """Forward every watched topic, then the membrane from the newest joints (the lane)."""
+        with self._forwarding_lock:
+            self._forward_topics(list(self.forwarding))
+            taken = take_all(self.scene_joints) if self.scene_joints is not None else ()
+        if taken:
+            self._on_joints(taken[-1][0])   # the newest pose is the scene
 
     def _unsubscribe(self, topic: str) -> None:
         subscription = self.forwarding.pop(topic, None)
@@ -321,6 +335,7 @@ class FoxgloveServer(Node):
         return response
 
     def finish(self) -> None:
+        self.forwarder.close()
         self.view.stop()
         self.side.destroy_node()
 

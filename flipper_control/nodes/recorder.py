@@ -148,11 +148,12 @@ class Recorder(Node):
 
     def _take(self) -> None:
         """Write what arrived on every topic since the last take, stamped on arrival."""
+        sim_time = self.get_parameter('use_sim_time').value
         for topic, subscription in self.subscriptions_by_topic.items():
             counter = self.counters[topic]
             for data, info in take_all(subscription, raw=True):
                 counter.saw(info.get('publication_sequence_number'))
-                if self.writer.write(topic, data, arrival_ns(self, info),
+                if self.writer.write(topic, data, arrival_ns(self, info, sim_time),
                                      info.get('source_timestamp') or None):
                     counter.written += 1
 
