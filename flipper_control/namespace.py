@@ -12,6 +12,8 @@ import re
 _TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
 DRIVER_NODE = 'servo_driver'
 DRIVER_STATUS_SUFFIX = ': maestro'   # status name = <driver's fully qualified name> + this
+ESTIMATOR_NODE = 'estimator'
+ESTIMATOR_STATUS_SUFFIX = ': model'   # status name = <estimator's fully qualified name> + this
 
 
 class NamespaceError(ValueError):
@@ -41,6 +43,11 @@ def namespace_ros_args(namespace: str) -> list[str]:
 def driver_status_name(namespace: str) -> str:
     """Return the name of the driver's status on /diagnostics for this namespace."""
     return f'{namespace}/{DRIVER_NODE}{DRIVER_STATUS_SUFFIX}'
+
+
+def estimator_status_name(namespace: str) -> str:
+    """Return the name of the estimator's status on /diagnostics for this namespace."""
+    return f'{namespace}/{ESTIMATOR_NODE}{ESTIMATOR_STATUS_SUFFIX}'
 
 
 def frame_id(namespace: str, frame: str) -> str:

@@ -2,6 +2,7 @@
 
 import math
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
 import pytest
 from ros_helpers import spin_until, wait_for_publisher
@@ -12,6 +13,7 @@ from flipper_control.model.estimate import table_estimate_pair
 from flipper_control.model.evaluate import ModelTable
 from flipper_control.model.geometry import load_geometry
 from flipper_control.model.kinematics import servo_of_spread
+from flipper_control.namespace import estimator_status_name
 from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate
 
 pytestmark = [pytest.mark.system, pytest.mark.timeout(90)]
@@ -110,6 +112,11 @@ def test_after_a_push_an_open_flipper_held_still_drags_in_the_moving_bodys_flow(
 
 def test_a_command_outside_the_spread_range_is_rejected_and_counted(estimator):
     node, received, graph = estimator
+    statuses = []   # the estimator's own status on /diagnostics (bringup's heartbeat of it)
+    node.create_subscription(DiagnosticArray, '/diagnostics', lambda array: statuses.extend(
+        s for s in array.status if s.name == estimator_status_name('')), 10)
+    spin_until(node, lambda: statuses, 30.0, "the estimator's status")
+    assert statuses[-1].level == DiagnosticStatus.OK
     publisher = node.create_publisher(FlipperCommand, 'flipper/command', 10)
     command = FlipperCommand()
     command.left.spread_angle = 4.0   # > pi
@@ -118,6 +125,10 @@ def test_a_command_outside_the_spread_range_is_rejected_and_counted(estimator):
     assert not [e for e in received if e.source == FlipperEstimate.SOURCE_COMMANDED]
     assert 'flipper/command ignored: missing, NaN, inf or out-of-range values (1 so far)' \
         in graph.log_text()
+    spin_until(node, lambda: statuses[-1].level == DiagnosticStatus.WARN, 5.0, 'a WARN status')
+    values = {kv.key: kv.value for kv in statuses[-1].values}
+    assert int(values['rejected_inputs']) >= 1 and values['model'] == 'table'
+    assert 'inputs rejected since the last status' in statuses[-1].message
 
 
 def test_a_water_current_in_another_frame_is_refused_not_used_untransformed(estimator):

@@ -4,6 +4,7 @@ from dataclasses import dataclass
 import math
 import sys
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -21,6 +22,7 @@ from flipper_control.model.estimate import (
 from flipper_control.model.evaluate import ModelTable
 from flipper_control.model.geometry import load_geometry
 from flipper_control.model.kinematics import servo_from_spread, SIDES
+from flipper_control.namespace import ESTIMATOR_STATUS_SUFFIX
 from flipper_control.nodes.common import (
     ConfigurationError,
     describe,
@@ -39,6 +41,9 @@ from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate
 # Inputs queued between two takes (50 Hz streams, a take every 50 ms: a few; more for slow takes).
 QUEUE_DEPTH = 50
 MAX_BODY_STEP_S = 0.1   # the dead-reckoned body's longest step: a gap is not a glide
+# bringup takes the status as the estimator's heartbeat (1 s to stall): 4 a second, not a
+# reader of every estimate (100 a second, each a send for the estimator).
+DIAGNOSTICS_PERIOD_S = 0.25
 
 
 @dataclass(frozen=True)
@@ -83,6 +88,8 @@ class Estimator(Node):
         # is the flow it meets (current + body speed -+ yaw rate x arm), as in the model.
         self.body = SwimmingBody(self.geometry)
         self.rejected = 0
+        self.estimates = 0
+        self._reported_rejected = 0   # rejections up to the last status
         self._last_swing: tuple[float, float, float] | None = None   # t, left, right
         # One message, refilled per estimate: building one (its sides twice over, the
         # generated defaults included) cost as much as the model (a publish serializes it
@@ -97,8 +104,10 @@ class Estimator(Node):
             (FlipperCommand, 'flipper/command', self._on_command),
             (JointState, 'joint_states', self._on_joints))]
         self.create_subscription(Vector3Stamped, 'water_current', self._on_water, 10)
-        self.create_timer(self.params.take_period_s, self._take,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(self.params.take_period_s, self._take, clock=steady)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._diagnostics, clock=steady)
 
     def _take(self) -> None:
         for subscription, handler in self.streams:
@@ -162,12 +171,31 @@ class Estimator(Node):
         message.total_thrust, message.total_drag = pair.total_thrust, pair.total_drag
         message.net_force, message.yaw_moment = pair.net_force, pair.yaw_moment
         self.publisher.publish(message)
+        self.estimates += 1
         margin = min(pair.left['servo_torque_margin'], pair.right['servo_torque_margin'])
         if margin < 0:
             self.get_logger().warn(f'servo torque margin {margin:.2f} < 0: the spread servo '
                                    'cannot hold this spread', throttle_duration_sec=2.0)
         return pair
 
+
+    def _diagnostics(self) -> None:
+        """Publish the status: estimates made, inputs rejected (WARN if any since the last)."""
+        fresh = self.rejected - self._reported_rejected
+        self._reported_rejected = self.rejected
+        status = DiagnosticStatus(
+            name=self.get_fully_qualified_name() + ESTIMATOR_STATUS_SUFFIX,
+            level=DiagnosticStatus.WARN if fresh else DiagnosticStatus.OK,
+            message=f'{fresh} inputs rejected since the last status' if fresh else 'ok',
+            hardware_id='model')
+        status.values = [KeyValue(key=key, value=str(value)) for key, value in (
+            ('estimates', self.estimates), ('rejected_inputs', self.rejected),
+            ('model', 'table' if self.table is not None else 'exact'),
+            ('water_speed_m_s', self.water_speed))]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        array.header.frame_id = self.base_frame
+        self.diag_pub.publish(array)
 
     def finish(self) -> None:
         self.side.destroy_node()

@@ -232,7 +232,8 @@ class Supervisor:
 
 def stall_line(name: str, silent: float) -> str:
     """Say that a node's heartbeat topics fell silent (its process alive)."""
-    topics = ', '.join(topic for topic, _ in HEARTBEATS[name])
+    topics = ', '.join('its status on /diagnostics' if topic == '/diagnostics' else topic
+                       for topic, _ in HEARTBEATS[name])
     return (f'{name} stalled: nothing on {topics} for {silent:.1f} s (its process is alive '
             'but not working)')
 

@@ -12,21 +12,22 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from flipper_control.namespace import driver_status_name
+from flipper_control.namespace import driver_status_name, estimator_status_name
 from flipper_control.nodes.common import take_all
-from flipper_interfaces_msgs.msg import FlipperEstimate, GaitState
+from flipper_interfaces_msgs.msg import GaitState
 
 # Node name -> topics it publishes at >= 2 Hz in every state (docs/operating.md); relative
 # names resolve in the robot's namespace; the driver's own status on /diagnostics, and its
 # joint_states from the I/O thread in case its executor lags (2 Hz against a 1 s timeout).
 # Not the gait's flipper/command: its gait_state (10 Hz) comes from the same lane, and a
 # reader of that 50 Hz topic costs the gait (asynchronous publication, the control path)
-# about 0.2 ms a message (bench/reader_cost.py).
+# about 0.2 ms a message (bench/reader_cost.py). Nor the estimator's flipper/estimate (100 a
+# second, a send each): its own status on /diagnostics (4 Hz).
 HEARTBEATS = {
     'mock_hardware': (('mock/joint_states', JointState),),
     'servo_driver': (('/diagnostics', DiagnosticArray), ('joint_states', JointState)),
     'gait_phase': (('flipper/gait_state', GaitState),),
-    'estimator': (('flipper/estimate', FlipperEstimate),),
+    'estimator': (('/diagnostics', DiagnosticArray),),
 }
 DEFAULT_STALL_TIMEOUT_S = 1.0
 POLL_S = 0.05              # how often the watch takes what arrived (a stall is >= 1 s)
@@ -46,6 +47,9 @@ class LivenessWatch:
         self.started = time.monotonic()
         self.last_heard: dict[str, float] = {}
         self.driver_problem = ''   # the driver's diagnostics message while it is ERROR
+        # Status name on /diagnostics -> the node it is the heartbeat of (this robot's only).
+        self.statuses = {driver_status_name(namespace): 'servo_driver',
+                         estimator_status_name(namespace): 'estimator'}
         self.driver_status = driver_status_name(namespace)
         # Never spun: a thread takes what arrived every POLL_S (raw, undecoded; only
         # /diagnostics is decoded), which costs far less than an executor per message.
@@ -69,10 +73,12 @@ class LivenessWatch:
             self._on_diagnostics(message)
 
     def _on_diagnostics(self, message: DiagnosticArray) -> None:
-        """Hear this robot's driver only: other robots share /diagnostics."""
+        """Hear this robot's driver and estimator only: other robots share /diagnostics."""
         for status in message.status:
+            node = self.statuses.get(status.name)
+            if node is not None:
+                self.last_heard[node] = time.monotonic()
             if status.name == self.driver_status:
-                self.last_heard['servo_driver'] = time.monotonic()
                 error = status.level[0] >= DiagnosticStatus.ERROR[0]
                 self.driver_problem = status.message if error else ''
 
