@@ -235,8 +235,11 @@ def test_a_bag_of_the_perturbed_mock_fits_its_constants_and_the_overlay_predicts
     assert results[0].predicted_distance == pytest.approx(predict_swim(fitted, gait, 3).distance,
                                                           rel=1e-9)
     # The model on the held-out run's shafts: the fitted constants swim it as the mock did.
-    measured = held_out.pose[0, -1]
-    default_x, fitted_x = (track_poses(g, held_out)[0, -1] for g in (geometry, fitted))
+    # At the last pose: the shafts may run on past it (odometry at 25 Hz, the bag's last take)
+    # while the body still glides, which alone is about 1 % of the distance.
+    measured, at = held_out.pose[0, -1], held_out.pose_time[-1]
+    default_x, fitted_x = (np.interp(at, held_out.time, track_poses(g, held_out)[0])
+                           for g in (geometry, fitted))
     print(f'held-out forward_155 x 3: mock {measured * 100:.2f} cm; the model on its shafts '
           f'{default_x * 100:.2f} cm with the default geometry, {fitted_x * 100:.2f} cm fitted')
     assert abs(fitted_x - measured) < 0.01 * abs(measured)
