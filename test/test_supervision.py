@@ -157,7 +157,8 @@ def test_a_dead_recorder_is_said_and_a_stalled_node_stops_the_set(ros_node, tmp_
                          if 'flipper_control.tools.container estimator recorder' in line)
         os.kill(consumers, signal.SIGSTOP)   # a hung estimator is said, not a failure either
         spin_until(ros_node, lambda: 'bringup: estimator stalled: nothing on its status on '
-                   '/diagnostics for 1.' in process.output(), 10.0, 'bringup saying the estimator stalled')
+                   '/diagnostics for 1.' in process.output(), 10.0,
+                   'bringup saying the estimator stalled')
         assert 'the robot runs on without it' in process.output()
         assert process.process.poll() is None
         os.kill(consumers, signal.SIGKILL)

@@ -35,6 +35,7 @@ from flipper_control.nodes.common import (
     take_all,
 )
 from flipper_control.nodes.conversions import water_speed_from_msg
+from flipper_control.nodes.fixed_cdr import FixedLayout
 from flipper_control.robot.description import BASE_FRAME, flipper_frame
 from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate
 
@@ -91,12 +92,11 @@ class Estimator(Node):
         self.estimates = 0
         self._reported_rejected = 0   # rejections up to the last status
         self._last_swing: tuple[float, float, float] | None = None   # t, left, right
-        # One message, refilled per estimate: building one (its sides twice over, the
-        # generated defaults included) cost as much as the model (a publish serializes it
-        # at once, so refilling it after is safe).
-        self._estimate = FlipperEstimate()
-        self._estimate.header.frame_id = self.base_frame
-        self._estimate.left.frame_id, self._estimate.right.frame_id = self.side_frames
+        # Each estimate packed in one call, its frames fixed (filling a message and rclpy's
+        # conversion of it cost more than the model).
+        self.layout = FixedLayout(FlipperEstimate, {
+            'header.frame_id': self.base_frame, 'left.frame_id': self.side_frames[0],
+            'right.frame_id': self.side_frames[1]})
         self.publisher = self.create_publisher(FlipperEstimate, 'flipper/estimate', 10)
         self.side = polled_node(self)
         self.streams = [(self.side.create_subscription(kind, topic, lambda _: None, QUEUE_DEPTH),
@@ -163,14 +163,11 @@ class Estimator(Node):
         flows = self.body.flows(self.water_speed)
         pair = (estimate_pair(self.geometry, servo, rates, flows) if self.table is None else
                 table_estimate_pair(self.table, servo, rates, flows))
-        message = self._estimate
-        for side_message, side in ((message.left, pair.left), (message.right, pair.right)):
-            for name, value in side.items():
-                setattr(side_message, name, value)
-        message.source, message.header.stamp = source, stamp
-        message.total_thrust, message.total_drag = pair.total_thrust, pair.total_drag
-        message.net_force, message.yaw_moment = pair.net_force, pair.yaw_moment
-        self.publisher.publish(message)
+        self.publisher.publish(self.layout.pack({
+            'header': {'stamp': {'sec': stamp.sec, 'nanosec': stamp.nanosec}},
+            'source': source, 'left': pair.left, 'right': pair.right,
+            'total_thrust': pair.total_thrust, 'total_drag': pair.total_drag,
+            'net_force': pair.net_force, 'yaw_moment': pair.yaw_moment}))
         self.estimates += 1
         margin = min(pair.left['servo_torque_margin'], pair.right['servo_torque_margin'])
         if margin < 0:
