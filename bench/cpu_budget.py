@@ -149,27 +149,35 @@ def measure(tree: Path, parent: Path, args) -> dict:
 
 
 def report(title: str, result: dict, baseline: dict | None) -> None:
+    """Print each process in % and in units; the baseline in its own window's units.
+
+    Each set is measured in its own window with its own reference: a host that speeds up or
+    slows down between the two windows moves both the set and its unit.
+    """
     print(title)
     print(f'  {"process":>16} {"cpu %":>6} {"units":>6} {"wakeups/s":>9} {"rss MB":>7}'
-          + (f' {"baseline %":>10} {"ratio":>6}' if baseline else ''))
+          + (f' {"baseline units":>14} {"ratio":>6}' if baseline else ''))
     processes = dict(result['processes'])
     unit = processes.pop(REFERENCE)[0]
-    print(f'  {"1 unit":>16} {unit:>6.1f} {1:>6.2f}   (a bare rclpy node: 50 Hz timer, Float64)')
+    old_unit = baseline['processes'][REFERENCE][0] if baseline else None
+    print(f'  {"1 unit":>16} {unit:>6.1f} {1:>6.2f}   (a bare rclpy node: 50 Hz timer, Float64'
+          + (f"; {old_unit:.1f} % in the baseline's window)" if baseline else ')'))
     for name, (cpu, wakeups, rss) in processes.items():
         line = f'  {name:>16} {cpu:>6.1f} {cpu / unit:>6.2f} {wakeups:>9.0f} {rss:>7.1f}'
         if baseline and name in baseline['processes']:
-            old = baseline['processes'][name][0]
-            line += f' {old:>10.1f} {cpu / old if old else float("nan"):>6.2f}'
+            old = baseline['processes'][name][0] / old_unit
+            line += f' {old:>14.2f} {cpu / unit / old if old else float("nan"):>6.2f}'
         print(line)
     for label, names in (('robot side', ROBOT_SIDE), ('robot side + foxglove_server',
                                                       (*ROBOT_SIDE, 'foxglove_server')),
                          ('all', tuple(processes))):
-        total = sum(processes[n][0] for n in names if n in processes)
-        line = f'  {label:>28}: {total:5.1f} % = {total / unit:4.2f} units'
+        total = sum(processes[n][0] for n in names if n in processes) / unit
+        line = f'  {label:>28}: {total * unit:5.1f} % = {total:4.2f} units'
         if baseline:
             old = sum(baseline['processes'][n][0] for n in names
-                      if n in baseline['processes'] and n != REFERENCE)
-            line += f'  (baseline {old:5.1f} %, ratio {total / old if old else float("nan"):.2f})'
+                      if n in baseline['processes'] and n != REFERENCE) / old_unit
+            line += (f'  (baseline {old:4.2f} units, '
+                     f'ratio {total / old if old else float("nan"):.2f})')
         print(line)
     print(f'  driver command latency: {result["latency"]}')
     if baseline:
