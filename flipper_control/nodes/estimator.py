@@ -39,7 +39,7 @@ from flipper_control.nodes.fixed_cdr import FixedLayout
 from flipper_control.robot.description import BASE_FRAME, flipper_frame
 from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate
 
-# Inputs queued between two takes (50 Hz streams, a take every 50 ms: a few; more for slow takes).
+# Inputs queued per stream between two takes (50 Hz, a take every 0.1 s: five; more if slow).
 QUEUE_DEPTH = 50
 MAX_BODY_STEP_S = 0.1   # the dead-reckoned body's longest step: a gap is not a glide
 # bringup takes the status as the estimator's heartbeat (1 s to stall): 4 a second, not a
@@ -71,9 +71,10 @@ class Estimator(Node):
         self.declare_parameter('exact_model', False, describe(
             'evaluate the model exactly per message (0.5 ms) instead of on its table '
             '(11 us; interpolation error in docs/model.md)', True))
-        self.declare_parameter('take_period_s', 0.05, describe(
+        self.declare_parameter('take_period_s', 0.1, describe(
             'how often to take the commands and joint states that arrived (one wake-up for '
-            'both streams; each still gets its estimate, stamped as its input)', True,
+            'both streams; each still gets its estimate, stamped as its input, at most this '
+            'late)', True,
             float_range=(0.001, 0.5)))
         self.params = read_parameters(self, EstimatorParameters)
         self.base_frame = robot_frame(self, BASE_FRAME)
