@@ -73,12 +73,15 @@ def test_measured_servo_angles_and_swing_rate_from_two_readings(estimator):
                        'right_swing': -0.2})]
 
     def measured() -> list[FlipperEstimate]:
-        for stamp, positions in readings:
-            message = JointState(name=list(JOINTS), position=[positions[n] for n in JOINTS])
-            message.header.stamp.sec, message.header.stamp.nanosec = 100, int(stamp * 1e9)
-            publisher.publish(message)
         return [e for e in received if e.source == FlipperEstimate.SOURCE_MEASURED
                 and abs(e.left.swing_speed) > 0]
+    # Once each, after the estimator has matched: a flood of repeats moves its body (each
+    # pair steps it) before the first estimate this test checks at rest.
+    spin_until(node, lambda: publisher.get_subscription_count() >= 1, 30.0, 'the estimator')
+    for stamp, positions in readings:
+        message = JointState(name=list(JOINTS), position=[positions[n] for n in JOINTS])
+        message.header.stamp.sec, message.header.stamp.nanosec = 100, int(stamp * 1e9)
+        publisher.publish(message)
     spin_until(node, measured, 30.0, 'a measured estimate with a swing rate')
     estimate = measured()[0]   # the body still at rest (later ones meet its flow)
     # rates: (0.4 - 0.1) / 0.1 = 3 rad/s left, (-0.2 + 0.1) / 0.1 = -1 rad/s right

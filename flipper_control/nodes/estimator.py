@@ -98,7 +98,9 @@ class Estimator(Node):
         self.layout = FixedLayout(FlipperEstimate, {
             'header.frame_id': self.base_frame, 'left.frame_id': self.side_frames[0],
             'right.frame_id': self.side_frames[1]})
-        self.publisher = self.create_publisher(FlipperEstimate, 'flipper/estimate', 10)
+        # A take's burst (an estimate per input taken) stays in the history for a late ack.
+        self.publisher = self.create_publisher(FlipperEstimate, 'flipper/estimate',
+                                               2 * QUEUE_DEPTH)
         self.side = polled_node(self)
         self.streams = [(self.side.create_subscription(kind, topic, lambda _: None, QUEUE_DEPTH),
                          handler) for kind, topic, handler in (
