@@ -128,10 +128,13 @@ def test_a_command_outside_the_spread_range_is_rejected_and_counted(estimator):
     assert not [e for e in received if e.source == FlipperEstimate.SOURCE_COMMANDED]
     assert 'flipper/command ignored: missing, NaN, inf or out-of-range values (1 so far)' \
         in graph.log_text()
-    spin_until(node, lambda: statuses[-1].level == DiagnosticStatus.WARN, 5.0, 'a WARN status')
-    values = {kv.key: kv.value for kv in statuses[-1].values}
+    # The status after a rejection is WARN (the one after it OK again, if none follow).
+    def warned() -> list:
+        return [s for s in statuses if s.level == DiagnosticStatus.WARN]
+    spin_until(node, warned, 5.0, 'a WARN status')
+    values = {kv.key: kv.value for kv in warned()[0].values}
     assert int(values['rejected_inputs']) >= 1 and values['model'] == 'table'
-    assert 'inputs rejected since the last status' in statuses[-1].message
+    assert 'inputs rejected since the last status' in warned()[0].message
 
 
 def test_a_water_current_in_another_frame_is_refused_not_used_untransformed(estimator):
