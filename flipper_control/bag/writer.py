@@ -44,11 +44,37 @@ class TopicInfo:
     count: int = 0
 
 
+class _PositionedFile:
+    """A file opened for writing that counts its own position.
+
+    BufferedWriter.tell() asks the kernel (an lseek) at every call, and the writer asks
+    after every message whether a chunk went out: two syscalls a message in a recorder.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self._file = path.open('wb')
+        self.position = 0
+
+    def write(self, data) -> int:
+        written = self._file.write(data)
+        self.position += written
+        return written
+
+    def tell(self) -> int:
+        return self.position
+
+    def flush(self) -> None:
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+
 @dataclass
 class _File:
     path: Path
     writer: Writer
-    handle: object
+    handle: _PositionedFile
     channels: dict[str, int] = field(default_factory=dict)
     schemas: dict[str, int] = field(default_factory=dict)
     first_ns: int | None = None
@@ -95,7 +121,7 @@ class BagWriter:
 
     def _open_file(self) -> None:
         path = self.folder / f'{self.folder.name}_{len(self.files)}.mcap'
-        handle = path.open('wb')
+        handle = _PositionedFile(path)
         writer = Writer(handle, chunk_size=self.chunk_size, compression=self.compression)
         writer.start(profile='ros2', library=LIBRARY)
         handle.flush()

@@ -94,6 +94,7 @@ class Recorder(Node):
         self.counters: dict[str, TopicCounter] = {}
         self.skipped: set[str] = set()
         self.subscriptions_by_topic = {}
+        self._publisher_counts: dict[str, int] = {}   # per recorded topic, at the last query
         self.get_logger().info(f'recording to {self.writer.folder.resolve()}')
         self.side = polled_node(self)
         steady = Clock(clock_type=ClockType.STEADY_TIME)   # runs without /clock too
@@ -108,8 +109,7 @@ class Recorder(Node):
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
             if topic in self.subscriptions_by_topic:
-                self.counters[topic].saw_publishers(
-                    info.endpoint_gid for info in self.get_publishers_info_by_topic(topic))
+                self._recount_publishers(topic)
                 continue
             if topic in self.skipped:
                 continue
@@ -125,6 +125,19 @@ class Recorder(Node):
                 continue
             self._subscribe(topic, types[0], publishers)
 
+    def _recount_publishers(self, topic: str) -> None:
+        """Note a topic's publishers, asking for their ids only when their count changed.
+
+        The ids (rclpy builds a QoS profile per endpoint) took a quarter of the recorder's
+        py-spy samples at one query a topic a second. A publisher that replaces another
+        between two counts restarts its sequence numbers, which TopicCounter.saw notices.
+        """
+        count = self.count_publishers(topic)
+        if self._publisher_counts.get(topic) != count:
+            self._publisher_counts[topic] = count
+            self.counters[topic].saw_publishers(
+                info.endpoint_gid for info in self.get_publishers_info_by_topic(topic))
+
     def _subscribe(self, topic: str, type_name: str, publishers) -> None:
         kind = message_class(type_name)
         if kind is None:
@@ -139,6 +152,7 @@ class Recorder(Node):
             return
         counter = self.counters.setdefault(topic, TopicCounter())
         counter.saw_publishers(info.endpoint_gid for info in publishers)
+        self._publisher_counts[topic] = len(publishers)
 
         subscription = self.side.create_subscription(kind, topic, lambda _: None,
                                                      qos_for(publishers, QUEUE_DEPTH),
