@@ -7,6 +7,9 @@ the whole process, % of one core) and per wake-up (us), medians over the rounds:
 - thread: a Python thread waiting on a threading.Event with a 20 ms timeout (the
   monotonic lanes of gait_phase and foxglove_server);
 - thread + idle node: the same beside an rclpy node that does nothing (its DDS threads);
+- lane: a nodes/common.Lane (its thread and rcl wait set) taking 50 FlipperCommands a
+  second from a publisher in another process, its callback doing nothing: servo_driver's
+  command path without the driver (the lane thread's CPU alone);
 - reference: bench/reference_node.py, the CPU unit of bench/cpu_budget.py (a 50 Hz rclpy
   timer publishing a Float64 on the SingleThreadedExecutor).
 """
@@ -21,7 +24,7 @@ import sys
 
 ROOT = Path(__file__).resolve().parents[1]
 RATE_HZ = 50.0
-CASES = ('thread', 'thread + idle node', 'reference')
+CASES = ('thread', 'thread + idle node', 'lane', 'reference')
 
 
 def _child(case: str, seconds: float) -> None:
@@ -40,6 +43,8 @@ def _child(case: str, seconds: float) -> None:
         runner.send_signal(signal.SIGINT)
         runner.wait(10)
         return
+    if case == 'lane':
+        return _lane(seconds)
     if case == 'thread + idle node':
         import rclpy
         rclpy.init()
@@ -53,6 +58,50 @@ def _child(case: str, seconds: float) -> None:
     print(time.process_time() - start_cpu)
 
 
+def _lane(seconds: float) -> None:
+    """Print the CPU seconds of a lane's thread taking seconds of 50 Hz commands."""
+    import time
+
+    import rclpy
+    from rclpy.node import Node
+
+    from flipper_control.nodes.common import Lane
+    from flipper_interfaces_msgs.msg import FlipperCommand
+
+    rclpy.init()
+    lane = Lane(Node('wake_floor_lane'), 'floor')
+    lane.subscribe(FlipperCommand, 'wake_floor', lambda _: None, 10)
+    lane.start()
+    publisher = subprocess.Popen([sys.executable, __file__, '--case', 'publisher',
+                                  '--seconds', str(seconds + 4.0)])
+    time.sleep(2.0)   # matched, publishing
+    stat = Path(f'/proc/self/task/{lane._thread.native_id}/stat')
+    before = _ticks(stat)
+    time.sleep(seconds)
+    print((_ticks(stat) - before) / os.sysconf('SC_CLK_TCK'))
+    publisher.wait(30)
+    lane.close()
+    rclpy.shutdown()
+
+
+def _publish(seconds: float) -> None:
+    """Publish a FlipperCommand 50 times a second for seconds (the lane's feed)."""
+    import time
+
+    import rclpy
+
+    from flipper_interfaces_msgs.msg import FlipperCommand
+
+    rclpy.init()
+    publisher = rclpy.create_node('wake_floor_feed').create_publisher(
+        FlipperCommand, 'wake_floor', 10)
+    message, end = FlipperCommand(), time.monotonic() + seconds
+    while time.monotonic() < end:
+        publisher.publish(message)
+        time.sleep(1.0 / RATE_HZ)
+    rclpy.shutdown()
+
+
 def _ticks(stat: Path) -> int:
     fields = stat.read_text().rsplit(')', 1)[1].split()
     return int(fields[11]) + int(fields[12])
@@ -64,6 +113,8 @@ def main() -> None:
     parser.add_argument('--rounds', type=int, default=3)
     parser.add_argument('--case', help=argparse.SUPPRESS)   # a child's case
     args = parser.parse_args()
+    if args.case == 'publisher':
+        return _publish(args.seconds)
     if args.case:
         return _child(args.case, args.seconds)
     os.environ.setdefault('ROS_DOMAIN_ID', '96')

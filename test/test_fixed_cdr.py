@@ -8,8 +8,8 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
-from flipper_control.nodes.fixed_cdr import FixedLayout
-from flipper_interfaces_msgs.msg import FlipperEstimate, FlipperSideEstimate
+from flipper_control.nodes.fixed_cdr import FixedLayout, FlatReader
+from flipper_interfaces_msgs.msg import FlipperCommand, FlipperEstimate, FlipperSideEstimate
 
 FRAMES = {'header.frame_id': 'robot1/base_link', 'left.frame_id': 'robot1/left_flipper',
           'right.frame_id': 'r'}
@@ -85,3 +85,46 @@ def test_a_wrong_array_length_or_a_missing_field_is_an_error_not_a_shifted_messa
     del values['left']['toe_angles']
     with pytest.raises(KeyError):
         layout.pack(values)
+
+
+@pytest.mark.parametrize('frame', ['', 'b', 'robot1/base_link', 'ü' * 7])
+def test_a_command_serialized_by_rclpy_reads_back_field_for_field(frame):
+    rng = random.Random(len(frame))
+    message = FlipperCommand(phase=3, stroke=rng.randrange(2**32))
+    message.header.frame_id = frame
+    message.header.stamp.sec, message.header.stamp.nanosec = -5, 999_999_999
+    for side in (message.left, message.right):
+        side.spread_angle, side.swing_angle, side.swing_velocity = (
+            rng.uniform(-4, 4) for _ in range(3))
+    read = FlatReader(FlipperCommand).read(serialize_message(message))
+    assert read.header.frame_id == frame and read.header.stamp.sec == -5
+    assert read.header.stamp.nanosec == 999_999_999
+    assert (read.phase, read.stroke) == (3, message.stroke)
+    for side in ('left', 'right'):
+        for name in ('spread_angle', 'swing_angle', 'swing_velocity'):
+            assert getattr(getattr(read, side), name) == getattr(getattr(message, side), name)
+
+
+def test_an_estimate_reads_back_arrays_and_all():
+    rng = random.Random(7)
+    values = {'header': {'stamp': {'sec': 1, 'nanosec': 2}}, 'source': 1,
+              'left': _side(rng), 'right': _side(rng), 'total_thrust': 0.5,
+              'total_drag': 0.25, 'net_force': 0.25, 'yaw_moment': -1.0}
+    read = FlatReader(FlipperEstimate).read(serialize_message(_message(values)))
+    assert read.left.toe_angles == tuple(values['left']['toe_angles'])
+    assert read.right.frame_id == FRAMES['right.frame_id'] and read.yaw_moment == -1.0
+
+
+@pytest.mark.parametrize('data, why', [
+    (b'', 'not little-endian CDR'), (b'\x00\x00\x00\x00' + bytes(80), 'not little-endian CDR'),
+    (b'\x00\x01\x00\x00\x05\x00', 'malformed CDR'),
+    (b'\x00\x01\x00\x00' + bytes(8) + b'\x03\x00\x00\x00abc' + bytes(60), 'without its NUL'),
+    (b'\x00\x01\x00\x00' + bytes(8) + b'\xff\xff\xff\x00', 'malformed CDR')])
+def test_bytes_that_are_no_command_raise_value_error_not_something_else(data, why):
+    with pytest.raises(ValueError, match=why):
+        FlatReader(FlipperCommand).read(data)
+
+
+def test_a_type_with_a_sequence_cannot_be_read_flat():
+    with pytest.raises(TypeError, match='JointState.name: .* cannot be read flat'):
+        FlatReader(JointState)

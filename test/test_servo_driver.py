@@ -159,11 +159,15 @@ def test_clamping_and_nan_rejection(rig):
              'swing 5 rad was not clamped to 0.8')
     for _ in range(5):  # well inside the 0.25 s watchdog: the last good target must stay
         rig.command(float('nan'), 1.0, 0.0)
+    # And bytes that are no FlipperCommand (a raw publisher: DDS matches the type name only).
+    for _ in range(3):
+        rig.publisher.publish(b'\x00\x01\x00\x00\x05\x00')
     rig.fresh_mock(3)   # 60 ms at the mock's 50 Hz
     assert rig.near(left_spread_servo=0.5, left_swing=0.8), 'a NaN command moved the servos'
-    spin_until(rig.node, lambda: int(rig.diagnostics.get('rejected_commands', '0')) >= 5, 3.0,
-               'five counted rejections')
+    spin_until(rig.node, lambda: int(rig.diagnostics.get('rejected_commands', '0')) >= 8, 3.0,
+               'eight counted rejections')
     assert int(rig.diagnostics['clamps']) > 0
+    assert 'flipper/command rejected: FlipperCommand: malformed CDR' in rig.graph.log_text()
     rig.graph.assert_healthy()
 
 

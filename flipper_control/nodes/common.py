@@ -178,8 +178,10 @@ class Lane:
         self._paused = False
         self._thread: threading.Thread | None = None
 
-    def subscribe(self, msg_type, topic: str, callback: Callable, qos) -> None:
-        self._subscriptions.append(self.node.create_subscription(msg_type, topic, callback, qos))
+    def subscribe(self, msg_type, topic: str, callback: Callable, qos, raw: bool = False) -> None:
+        """Call back with each message taken, or its serialized bytes if raw."""
+        self._subscriptions.append(self.node.create_subscription(msg_type, topic, callback, qos,
+                                                                 raw=raw))
 
     def timer(self, period_s: float, callback: Callable, clock=None) -> None:
         """Add a timer, on the owner's clock by default (so sim time follows the node)."""
@@ -258,7 +260,7 @@ class Lane:
                     ready.append((timer.callback, ()))
         for subscription in self._subscriptions:
             ready += [(subscription.callback, (message,))
-                      for message, _info in take_all(subscription)]
+                      for message, _info in take_all(subscription, subscription.raw)]
         return ready
 
     def _guarded(self, callback: Callable, argument: tuple) -> None:

@@ -1,4 +1,4 @@
-"""A message serialized in one struct.pack: CDR of a type whose strings never change.
+"""Messages to and from CDR without rclpy's conversion: FixedLayout packs, FlatReader reads.
 
 rclpy's publish converts a Python message into C field by field before Fast CDR serializes
 it, and filling the message costs a checked setattr per field: for the estimator's
@@ -13,6 +13,7 @@ the NUL). test/test_fixed_cdr.py holds every byte to rclpy's own serialize_messa
 
 import importlib
 import struct
+from types import SimpleNamespace
 
 from rosidl_parser.definition import AbstractString, Array, BasicType, NamespacedType
 
@@ -100,3 +101,75 @@ class FixedLayout:
             start = len(ENCAPSULATION) + self._size
             self.padding += range(start, start + padding)
             self._size += padding
+
+
+class FlatReader:
+    """Read a message of a type without sequences from its CDR: nested namespaces by field.
+
+    The other direction, for a taken message (a subscription with raw=True): rclpy's take
+    builds the generated Python message, each sub-message by its own checked __init__,
+    which cost servo_driver's command lane more than the rest of a command's path
+    (docs/benchmarks.md, "Round 6"). Strings may be any length here; what cannot be read
+    (short, or a string without its NUL) raises ValueError.
+    """
+
+    def __init__(self, msg_type) -> None:
+        self._type = msg_type
+        self._fields = self._plan(msg_type)
+
+    def read(self, data: bytes) -> SimpleNamespace:
+        """Return the message's fields (SimpleNamespace, nested); ValueError if malformed."""
+        if data[:2] != ENCAPSULATION[:2]:
+            raise ValueError(f'{self._type.__name__}: not little-endian CDR '
+                             f'(encapsulation {bytes(data[:4]).hex()})')
+        try:
+            message, _ = self._read(self._fields, memoryview(data)[len(ENCAPSULATION):], 0)
+        except (struct.error, UnicodeDecodeError, IndexError) as error:
+            raise ValueError(f'{self._type.__name__}: malformed CDR ({error})') from error
+        return message
+
+    @classmethod
+    def _plan(cls, msg_type) -> list[tuple[str, object]]:
+        """(name, struct code with count | 'string' | a nested plan) for each field."""
+        plan = []
+        for name, kind in zip(msg_type.get_fields_and_field_types(), msg_type.SLOT_TYPES):
+            if isinstance(kind, NamespacedType):
+                module = importlib.import_module('.'.join(kind.namespaces))
+                plan.append((name, cls._plan(getattr(module, kind.name))))
+            elif isinstance(kind, AbstractString):
+                plan.append((name, 'string'))
+            elif isinstance(kind, Array) and isinstance(kind.value_type, BasicType):
+                plan.append((name, cls._numbers(CODES[kind.value_type.typename], kind.size)))
+            elif isinstance(kind, BasicType):
+                plan.append((name, cls._numbers(CODES[kind.typename], None)))
+            else:
+                raise TypeError(f'{msg_type.__name__}.{name}: {kind} cannot be read flat '
+                                '(a sequence?)')
+        return plan
+
+    @staticmethod
+    def _numbers(code: str, count: int | None) -> tuple[struct.Struct, int, bool]:
+        """Return a numeric field's packed form, its alignment and whether it is an array."""
+        return struct.Struct(f'<{count or 1}{code}'), struct.calcsize(code), count is not None
+
+    @classmethod
+    def _read(cls, plan, view, offset: int) -> tuple[SimpleNamespace, int]:
+        fields = {}
+        for name, kind in plan:
+            if isinstance(kind, list):
+                fields[name], offset = cls._read(kind, view, offset)
+            elif kind == 'string':
+                offset += -offset % 4
+                (length,) = struct.unpack_from('<I', view, offset)
+                end = offset + 4 + length
+                if length < 1 or view[end - 1] != 0:
+                    raise struct.error(f'string field {name} without its NUL')
+                fields[name] = bytes(view[offset + 4:end - 1]).decode()
+                offset = end
+            else:
+                packed, alignment, array = kind
+                offset += -offset % alignment
+                values = packed.unpack_from(view, offset)
+                fields[name] = values if array else values[0]
+                offset += packed.size
+        return SimpleNamespace(**fields), offset

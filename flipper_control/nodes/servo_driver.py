@@ -49,6 +49,7 @@ from flipper_control.nodes.common import (
     robot_frame,
     run_node,
 )
+from flipper_control.nodes.fixed_cdr import FlatReader
 from flipper_control.robot.description import BASE_FRAME
 from flipper_control.yaml_file import config_dir
 from flipper_interfaces_msgs.msg import FlipperCommand
@@ -113,6 +114,7 @@ class ServoDriver(LifecycleNode):
         self._failed_calibration: tuple | None = None   # file_stamp at a failed load
         # Twice a second: bringup takes diagnostics as the driver's heartbeat (1 s to stall).
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._diagnostics, clock=self.steady)
+        self.command_reader = FlatReader(FlipperCommand)
         self.commands = self._command_lane()
         apply_realtime_priority(self)
         if self.params.autostart:
@@ -212,8 +214,21 @@ class ServoDriver(LifecycleNode):
         path (docs/benchmarks.md, "The command path at the wire").
         """
         lane = Lane(self, 'commands')
-        lane.subscribe(FlipperCommand, 'flipper/command', self._on_command, 10)
+        lane.subscribe(FlipperCommand, 'flipper/command', self._on_command_cdr, 10, raw=True)
         return lane.start()
+
+    def _on_command_cdr(self, data: bytes) -> None:
+        """Read a command's bytes (FlatReader: half of rclpy's take, docs/benchmarks.md)."""
+        try:
+            message = self.command_reader.read(data)
+        except ValueError as error:   # a raw publisher's bytes; DDS matched the type name
+            with self.lock:
+                if self.core is not None:
+                    self.core.counters.rejected_commands += 1
+            self.get_logger().warn(f'flipper/command rejected: {error}',
+                                   throttle_duration_sec=LOG_THROTTLE_S)
+            return
+        self._on_command(message)
 
     def on_configure(self, state: State) -> TransitionCallbackReturn:
         if self.commands.closed:   # finish() closed it: an error, then a new configure
