@@ -65,7 +65,7 @@ def test_a_packed_estimate_is_byte_for_byte_what_rclpy_serializes(seed):
 
 
 def test_a_type_it_cannot_lay_out_or_a_missing_string_is_refused_at_construction():
-    with pytest.raises(TypeError, match='name: .* has no fixed layout'):
+    with pytest.raises(TypeError, match='JointState.name: .* has no flat CDR layout'):
         FixedLayout(JointState, {'header.frame_id': 'base_link'})   # sequences
     with pytest.raises(TypeError, match='string field left.frame_id has no fixed value'):
         FixedLayout(FlipperEstimate, {'header.frame_id': 'base_link'})
@@ -126,5 +126,5 @@ def test_bytes_that_are_no_command_raise_value_error_not_something_else(data, wh
 
 
 def test_a_type_with_a_sequence_cannot_be_read_flat():
-    with pytest.raises(TypeError, match='JointState.name: .* cannot be read flat'):
+    with pytest.raises(TypeError, match='JointState.name: .* has no flat CDR layout'):
         FlatReader(JointState)

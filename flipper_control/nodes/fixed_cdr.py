@@ -8,7 +8,7 @@ them as they are. When every string of a message is fixed (the estimator's frame
 field's offset is known once, and the message is its numbers packed in field order after the
 encapsulation header (classic CDR, little-endian: each number aligned to its size, counted
 from the end of the header; a string is its uint32 length with the NUL, then its bytes and
-the NUL). test/test_fixed_cdr.py holds every byte to rclpy's own serialize_message.
+the NUL). test/test_fixed_cdr.py holds every byte but padding to rclpy's serializer.
 """
 
 import importlib
@@ -22,6 +22,25 @@ ENCAPSULATION = b'\x00\x01\x00\x00'   # CDR_LE, no options
 CODES = {'boolean': '?', 'octet': 'B', 'uint8': 'B', 'char': 'B', 'int8': 'b',
          'uint16': 'H', 'int16': 'h', 'uint32': 'I', 'int32': 'i', 'uint64': 'Q',
          'int64': 'q', 'float': 'f', 'double': 'd'}
+
+
+def _fields(msg_type):
+    """Yield (name, kind) per field in CDR order; TypeError for a sequence.
+
+    kind: a nested message class, 'string', or (struct code, array size or None).
+    """
+    for name, kind in zip(msg_type.get_fields_and_field_types(), msg_type.SLOT_TYPES):
+        if isinstance(kind, NamespacedType):
+            yield name, getattr(importlib.import_module('.'.join(kind.namespaces)), kind.name)
+        elif isinstance(kind, AbstractString):
+            yield name, 'string'
+        elif isinstance(kind, Array) and isinstance(kind.value_type, BasicType):
+            yield name, (CODES[kind.value_type.typename], kind.size)
+        elif isinstance(kind, BasicType):
+            yield name, (CODES[kind.typename], None)
+        else:
+            raise TypeError(f'{msg_type.__name__}.{name}: {kind} has no flat CDR layout '
+                            '(a sequence?)')
 
 
 class FixedLayout:
@@ -62,21 +81,16 @@ class FixedLayout:
         return ENCAPSULATION + self._struct.pack(*numbers)
 
     def _add_message(self, msg_type, prefix: tuple[str, ...]) -> None:
-        for name, kind in zip(msg_type.get_fields_and_field_types(), msg_type.SLOT_TYPES):
+        for name, kind in _fields(msg_type):
             path = (*prefix, name)
-            if isinstance(kind, NamespacedType):
-                module = importlib.import_module('.'.join(kind.namespaces))
-                self._add_message(getattr(module, kind.name), path)
-            elif isinstance(kind, AbstractString):
+            if kind == 'string':
                 self._add_string('.'.join(path))
-            elif isinstance(kind, Array) and isinstance(kind.value_type, BasicType):
-                self._add_number(CODES[kind.value_type.typename], kind.size)
-                self._plan.append((path, kind.size))
-            elif isinstance(kind, BasicType):
-                self._add_number(CODES[kind.typename], 1)
-                self._plan.append((path, None))
+            elif isinstance(kind, tuple):
+                code, size = kind
+                self._add_number(code, size or 1)
+                self._plan.append((path, size))
             else:
-                raise TypeError(f'{".".join(path)}: {kind} has no fixed layout (a sequence?)')
+                self._add_message(kind, path)
 
     def _add_number(self, code: str, count: int) -> None:
         size = struct.calcsize(code)
@@ -130,22 +144,10 @@ class FlatReader:
 
     @classmethod
     def _plan(cls, msg_type) -> list[tuple[str, object]]:
-        """(name, struct code with count | 'string' | a nested plan) for each field."""
-        plan = []
-        for name, kind in zip(msg_type.get_fields_and_field_types(), msg_type.SLOT_TYPES):
-            if isinstance(kind, NamespacedType):
-                module = importlib.import_module('.'.join(kind.namespaces))
-                plan.append((name, cls._plan(getattr(module, kind.name))))
-            elif isinstance(kind, AbstractString):
-                plan.append((name, 'string'))
-            elif isinstance(kind, Array) and isinstance(kind.value_type, BasicType):
-                plan.append((name, cls._numbers(CODES[kind.value_type.typename], kind.size)))
-            elif isinstance(kind, BasicType):
-                plan.append((name, cls._numbers(CODES[kind.typename], None)))
-            else:
-                raise TypeError(f'{msg_type.__name__}.{name}: {kind} cannot be read flat '
-                                '(a sequence?)')
-        return plan
+        """Return (name, its numbers' packed form | 'string' | a nested plan) per field."""
+        return [(name, kind if kind == 'string' else cls._numbers(*kind)
+                 if isinstance(kind, tuple) else cls._plan(kind))
+                for name, kind in _fields(msg_type)]
 
     @staticmethod
     def _numbers(code: str, count: int | None) -> tuple[struct.Struct, int, bool]:
