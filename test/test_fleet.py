@@ -28,6 +28,7 @@ from swimmer import Swimmer
 from flipper_control.hardware.pty_port import mock_link_path
 from flipper_control.namespace import (
     driver_status_name,
+    estimator_status_name,
     NamespaceError,
     robot_name,
     robot_namespace,
@@ -114,9 +115,11 @@ def test_each_robot_has_its_own_port_run_folder_and_diagnostics(fleet, robots):
     heard, node = {}, robots['robot1'].node
     node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: heard.update(
         {s.name: s.hardware_id for s in m.status}), 10)
-    spin_until(node, lambda: len(heard) >= 2, 10.0, 'both drivers on /diagnostics')
-    assert heard == {driver_status_name(f'/{robot}'): f'pololu_maestro@{fleet}/maestro_{robot}'
-                     for robot in ROBOTS}
+    spin_until(node, lambda: len(heard) >= 4, 10.0, 'both drivers and estimators on /diagnostics')
+    assert heard == {
+        **{driver_status_name(f'/{robot}'): f'pololu_maestro@{fleet}/maestro_{robot}'
+           for robot in ROBOTS},
+        **{estimator_status_name(f'/{robot}'): 'model' for robot in ROBOTS}}
 
 
 def test_a_goal_to_robot1_moves_only_robot1_and_an_estop_on_robot2_stops_only_robot2(robots):

@@ -320,9 +320,12 @@ def test_configure_fails_cleanly_on_a_bad_calibration(graph, probe, tmp_path):
                 '-p', f'port:={tmp_path / "no_such_port"}')
     assert (f"{bad}: joints: 'left_spread_servo' is a required property"
             in _logged(graph, 'configure failed'))
+    from flipper_control.namespace import driver_status_name
+
     diagnostics = DriverDiagnostics(probe)
-    seen = []
-    probe.create_subscription(DiagnosticArray, '/diagnostics', seen.append, 10)
+    seen = []   # the driver's statuses (an estimator shares /diagnostics)
+    probe.create_subscription(DiagnosticArray, '/diagnostics', lambda array: seen.extend(
+        status for status in array.status if status.name == driver_status_name('')), 10)
     spin_until(probe, lambda: len(seen) >= 5, 10.0, '5 diagnostics (2 s, two retry periods)')
     assert 'cannot configure: ' in diagnostics['message']
     assert graph.log_text().count('configure failed') == 1, 'retried an unchanged file'
