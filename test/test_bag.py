@@ -234,7 +234,13 @@ def test_info_rates_a_bursty_topic_by_its_mean_and_counts_only_real_gaps():
     bursts = [b * 0.05 + k * 0.0002 for b in range(20) for k in range(3)]
     rate, gaps = rate_and_gaps(np.array([*bursts, bursts[-1] + 0.5]))
     assert 40 < rate < 60 and gaps == 1
+    # The estimator's take since round 6: seven every 0.1 s (70 Hz), an interval between
+    # bursts 7 mean periods long, and no gap but the silence.
+    bursts = [b * 0.1 + k * 0.0001 for b in range(20) for k in range(7)]
+    rate, gaps = rate_and_gaps(np.array([*bursts, bursts[-1] + 1.0]))   # ten burst periods
+    assert 40 < rate < 75 and gaps == 1
     assert rate_and_gaps(np.arange(100) * 0.02) == (pytest.approx(50.0), 0)
+    assert rate_and_gaps(np.r_[np.arange(100), np.arange(200, 300)] * 0.001)[1] == 1   # 1 kHz
     assert rate_and_gaps(np.array([1.0])) == (0.0, 0)
 
 

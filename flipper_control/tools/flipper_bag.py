@@ -19,6 +19,7 @@ from flipper_control.tools.estimate_rows import estimate_row, plot_estimates
 from flipper_control.viewer.scene import joint_positions, RobotScene, SCENE_TOPIC
 
 GAP_FACTOR = 5.0   # a gap is an interval over 5x the topic's mean period
+BURST_FRACTION = 0.1   # arrivals closer than this share of the mean period: one burst
 PROGRESS_EVERY = 20000
 
 
@@ -48,18 +49,22 @@ def info(path: str) -> int:
 
 
 def rate_and_gaps(times_s: np.ndarray) -> tuple[float, int]:
-    """Return a topic's mean rate (Hz) and its intervals over GAP_FACTOR mean periods.
+    """Return a topic's mean rate (Hz) and its gaps: intervals over GAP_FACTOR mean periods.
 
     The mean, not the median: log times are arrivals, and a node that takes its inputs on a
-    timer (the estimator, every 50 ms) publishes in bursts, whose median interval is
-    microseconds (a 70 Hz topic showed 2700 Hz and a gap every burst).
+    timer (the estimator, every 0.1 s) publishes in bursts, whose median interval is
+    microseconds (a 70 Hz topic showed 2700 Hz and a gap every burst). So gaps are counted
+    between bursts, against the bursts' own mean period: arrivals closer than
+    BURST_FRACTION of the mean period are one burst (a steady topic is a burst a message).
     """
     times = np.sort(times_s)
     span = times[-1] - times[0] if len(times) > 1 else 0.0
     if span <= 0:
         return 0.0, 0
     period = span / (len(times) - 1)
-    return 1.0 / period, int(np.sum(np.diff(times) > GAP_FACTOR * period))
+    starts = times[np.r_[True, np.diff(times) > BURST_FRACTION * period]]
+    burst_period = span / (len(starts) - 1) if len(starts) > 1 else span
+    return 1.0 / period, int(np.sum(np.diff(starts) > GAP_FACTOR * burst_period))
 
 
 def _say_damage(reader: BagReader) -> None:
