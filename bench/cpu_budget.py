@@ -138,8 +138,12 @@ def measure(tree: Path, parent: Path, args) -> dict:
             client.close()
         bringup.send_signal(signal.SIGINT)
         reference.send_signal(signal.SIGINT)
-        bringup.wait(30)
-        reference.wait(30)
+        for process in (bringup, reference):   # a run must leave nothing running
+            try:
+                process.wait(30)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
     figures = {name: ((after[name][0] - before[name][0]) / elapsed * 100,
                       (after[name][1] - before[name][1]) / elapsed, after[name][2] / 1024)
                for name in pids}

@@ -41,3 +41,16 @@ def test_a_teardown_that_holds_the_gil_is_ended_by_the_c_watchdog():
         assert code == 1, node.output()
         hard_bound = timedelta(seconds=int(TEARDOWN_BOUND_S + HARD_EXIT_MARGIN_S))
         assert f'Timeout ({hard_bound})!' in node.output()   # faulthandler's own stack dump
+
+
+def test_bringup_whose_ros_teardown_never_returns_ends_after_the_bound_and_says_so():
+    with NodeProcess.peer('stuck_bringup_teardown.py') as process:
+        wait_for_output(process, 'closing')
+        closing = time.monotonic()
+        code = process.process.wait(TEARDOWN_BOUND_S + SLACK_S)
+        took = time.monotonic() - closing
+        assert code == 0, process.output()
+        assert took == pytest.approx(TEARDOWN_BOUND_S, abs=SLACK_S / 2)
+        assert (f'stuck_bringup_teardown.py: the teardown took longer than '
+                f'{TEARDOWN_BOUND_S:.0f} s (after every node stopped); exiting anyway'
+                in process.output())

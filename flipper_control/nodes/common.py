@@ -640,18 +640,19 @@ def _own_finish(node: Node | None) -> None:
     getattr(node, 'finish', lambda: None)()
 
 
-def _exit_when_overdue(bound_s: float, exit_code: Callable[[], int]) -> Callable[[], None]:
+def exit_when_overdue(bound_s: float, exit_code: Callable[[], int],
+                      safe: str = 'after the park and pulses off') -> Callable[[], None]:
     """Exit the process anyway if the teardown has not ended within bound_s (and say so).
 
-    The hardware is safe by then (finish() parked it and stopped pulses); what is left is
-    rclpy and DDS freeing handles, which must not keep a node an operator cannot stop.
-    A Python thread says so and exits with the node's code; should the GIL never come
-    free, faulthandler's C watchdog dumps the stacks and exits 1 HARD_EXIT_MARGIN_S later.
-    Return the cancel of both.
+    The hardware is safe by then (safe: what made it so); what is left is rclpy and DDS
+    freeing handles, which must not keep a process an operator cannot stop (a node, or
+    bringup after its children). A Python thread says so and exits with exit_code();
+    should the GIL never come free, faulthandler's C watchdog dumps the stacks and exits
+    1 HARD_EXIT_MARGIN_S later. Return the cancel of both.
     """
     def overdue() -> None:
         print(f'{Path(sys.argv[0]).name}: the teardown took longer than {bound_s:.0f} s '
-              '(after the park and pulses off); exiting anyway', file=sys.stderr, flush=True)
+              f'({safe}); exiting anyway', file=sys.stderr, flush=True)
         sys.stdout.flush()
         os._exit(exit_code())
     timer = threading.Timer(bound_s, overdue)
@@ -677,7 +678,7 @@ def _finish(nodes: list[Node], finished: list[Node]) -> None:
     for node in nodes:
         if node not in finished:
             _own_finish(node)
-    cancel_overdue = _exit_when_overdue(TEARDOWN_BOUND_S, lambda: _exit_code(nodes))
+    cancel_overdue = exit_when_overdue(TEARDOWN_BOUND_S, lambda: _exit_code(nodes))
     for node in nodes:
         node.destroy_node()
     rclpy.try_shutdown()

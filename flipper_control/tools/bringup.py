@@ -8,6 +8,7 @@ stalled child reported and the set stopped, children that die with it (docs/oper
 """
 
 import argparse
+from collections.abc import Callable
 from dataclasses import dataclass
 import math
 import os
@@ -35,7 +36,9 @@ from flipper_control.namespace import (
 from flipper_control.nodes.common import (
     check_params_files,
     ConfigurationError,
+    exit_when_overdue,
     SUPERVISOR_PID_ENV,
+    TEARDOWN_BOUND_S,
 )
 from flipper_control.stop_signals import STOP_SIGNALS
 from flipper_control.tools.liveness import DEFAULT_STALL_TIMEOUT_S, HEARTBEATS, LivenessWatch
@@ -355,14 +358,28 @@ def main(argv: list[str] | None = None) -> int:
     run_dir = Path(args.runs_dir) / time.strftime(f'run-{robot}{"-" * bool(robot)}%Y%m%d-%H%M%S')
     supervisor = Supervisor(children(args, run_dir), run_dir / 'logs')
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    outcome = {'code': 1}
     try:
         supervisor.watch = LivenessWatch([n for c in supervisor.members for n in c.nodes],
                                          args.namespace,
                                          args.stall_timeout)
-        return _run(args, run_dir, supervisor)
+        outcome['code'] = _run(args, run_dir, supervisor)
+        return outcome['code']
     finally:
-        supervisor.watch.close()
-        rclpy.try_shutdown()
+        close_ros(supervisor.watch, lambda: outcome['code'])
+
+
+def close_ros(watch: LivenessWatch | None, exit_code: Callable[[], int]) -> None:
+    """Close the liveness watch and rclpy, bounded as a node's teardown is.
+
+    Once every child has stopped: Fast DDS once hung here for good, in a publisher's
+    destructor (`ResourceEvent::unregister_timer`), with bringup deaf to SIGINT and SIGTERM.
+    """
+    cancel = exit_when_overdue(TEARDOWN_BOUND_S, exit_code, 'after every node stopped')
+    if watch is not None:
+        watch.close()
+    rclpy.try_shutdown()
+    cancel()
 
 
 def _supervise(supervisor: Supervisor, stop: dict) -> int:
