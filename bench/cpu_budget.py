@@ -2,7 +2,7 @@
 
 Run: source scripts/env.sh && python bench/cpu_budget.py [--seconds 30] [--rate 50]
      [--no-record] [--no-foxglove] [--no-client] [--stress N] [--baseline REF]
-     [--compose servo_driver,gait_phase,estimator | --no-compose]
+     [--compose servo_driver,gait_phase,estimator | --no-compose] [--threads PROCESSES]
 Starts bringup (mock, servo_driver, gait_phase, estimator, state_publisher, recorder,
 foxglove_server) with
 a continuous swim (flipper/start) at --rate Hz, one Foxglove client streaming (Foxglove's own,
@@ -66,6 +66,17 @@ def sample(pid: int) -> tuple[float, int, int]:
     return (int(stat[11]) + int(stat[12])) / TICK, switches, rss
 
 
+def thread_seconds(pid: int) -> dict[str, float]:
+    """CPU seconds per thread name of a process (threads of one name summed)."""
+    seconds: dict[str, float] = {}
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        with contextlib.suppress(OSError):   # a thread that ended
+            name = (task / 'comm').read_text().strip()
+            stat = (task / 'stat').read_text().rsplit(')', 1)[1].split()
+            seconds[name] = seconds.get(name, 0.0) + (int(stat[11]) + int(stat[12])) / TICK
+    return seconds
+
+
 def params_file(tree: Path, folder: Path, rate: float) -> Path:
     """Write the tree's own params file with the gait at --rate; return its path."""
     params = yaml.safe_load((tree / 'config' / 'flipper_params.yaml').read_text())
@@ -126,11 +137,16 @@ def measure(tree: Path, parent: Path, args) -> dict:
             client = _client(folder)
         time.sleep(3.0)
         pids = {**descendants(bringup.pid), REFERENCE: reference.pid}
+        watched = {name: pids[name] for name in args.threads if name in pids}
         before = {name: sample(pid) for name, pid in pids.items()}
+        threads_before = {name: thread_seconds(pid) for name, pid in watched.items()}
         start = time.monotonic()
         time.sleep(args.seconds)
         elapsed = time.monotonic() - start
         after = {name: sample(pid) for name, pid in pids.items()}
+        threads = {name: {thread: (seconds - threads_before[name].get(thread, 0.0)) / elapsed
+                          * 100 for thread, seconds in thread_seconds(pid).items()}
+                   for name, pid in watched.items()}
         status = subprocess.run(['flipperctl', 'status'], capture_output=True, text=True,
                                 timeout=60).stdout
     finally:
@@ -148,7 +164,7 @@ def measure(tree: Path, parent: Path, args) -> dict:
                       (after[name][1] - before[name][1]) / elapsed, after[name][2] / 1024)
                for name in pids}
     latency = dict(re.findall(r'command_latency_(p50|p99|max)_ms=([\d.]+)', status))
-    return {'processes': figures, 'client': client is not None,
+    return {'processes': figures, 'client': client is not None, 'threads': threads,
             'latency': ', '.join(f'{k} {v} ms' for k, v in latency.items()) or 'none reported'}
 
 
@@ -184,6 +200,10 @@ def report(title: str, result: dict, baseline: dict | None) -> None:
                      f'ratio {total / old if old else float("nan"):.2f})')
         print(line)
     print(f'  driver command latency: {result["latency"]}')
+    for name, threads in result['threads'].items():
+        busiest = sorted(threads.items(), key=lambda item: -item[1])
+        print(f'  {name} by thread (units): ' + ', '.join(
+            f'{thread} {cpu / unit:.2f}' for thread, cpu in busiest if cpu / unit >= 0.01))
     if baseline:
         print(f'  baseline driver: {baseline["latency"]}')
 
@@ -200,6 +220,9 @@ def main() -> None:
     parser.add_argument('--no-compose', dest='compose', action='store_const', const='',
                         help="bringup's --no-compose (this tree): every node apart")
     parser.add_argument('--baseline', default=BASELINE_REF, help="git ref; '' = none")
+    parser.add_argument('--threads', default='', type=lambda text: text.split(',') if text
+                        else [], metavar='PROCESSES',
+                        help="also print these processes' CPU by thread name, comma-separated")
     args = parser.parse_args()
     os.environ.setdefault('ROS_DOMAIN_ID', '78')
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')

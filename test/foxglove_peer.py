@@ -34,6 +34,7 @@ class FoxgloveClient:
     """Runs client.js against a server; collects its events; sends it commands."""
 
     def __init__(self, url: str) -> None:
+        self.url = url
         self.process = subprocess.Popen([client_or_skip(), str(CLIENT), url],
                                         stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                         stderr=subprocess.STDOUT, text=True)

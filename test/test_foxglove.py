@@ -9,6 +9,7 @@ from foxglove_peer import FoxgloveClient, TWIST_DEFINITION
 from geometry_msgs.msg import Twist
 import numpy as np
 import pytest
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from ros_helpers import executable, spin_until, wait_for
 from scipy.spatial.transform import Rotation
 
@@ -182,6 +183,38 @@ def test_a_swim_seen_live_then_cmd_vel_and_estop_from_foxglove(live, probe):
         p is None for p in _values(client, '/mock/joint_states')[-1]['position']), 10.0,
         'the e-stop to cut the pulses')
     assert _call(client, '/reset_estop')['value']['success']
+
+
+def _server_readers(probe, topic: str) -> list:
+    return [info for info in probe.get_subscriptions_info_by_topic(topic)
+            if info.node_name.startswith('_foxglove_server')]
+
+
+def test_the_membrane_streams_alone_and_the_servers_readers_do_not_hold_up_writers(live, probe):
+    """A client watching only the membrane gets it at most scene_rate_hz (20 Hz).
+
+    The server reads joint_states for it best effort, as every stream it forwards: a
+    reliable reader's acknowledgements cost the robot side's writers a reply per message.
+    The latched description stays reliable and transient local, for late clients.
+    """
+    scene_only = FoxgloveClient(live[1].url)
+    try:
+        scene_only.wait_for(lambda: '/flipper/membrane' in scene_only.channels(), 30.0,
+                            'the membrane channel')
+        scene_only.send('subscribe', topic='/flipper/membrane', raw=True)
+        updates = scene_only.wait_for(lambda: len(scene_only.of('raw')) >= 20 and
+                                      scene_only.of('raw'), 30.0, '20 membrane updates')
+        [readers] = wait_for(lambda: [_server_readers(probe, '/joint_states')] if
+                             _server_readers(probe, '/joint_states') else None, 10.0,
+                             "the server's joint_states reader")
+    finally:
+        scene_only.close()
+    span_s = (updates[-1]['recvMs'] - updates[0]['recvMs']) / 1000.0
+    assert (len(updates) - 1) / span_s <= 20.0 * 1.15   # the rate's cap, and jitter
+    assert [r.qos_profile.reliability for r in readers] == [ReliabilityPolicy.BEST_EFFORT]
+    [description] = _server_readers(probe, '/robot_description')
+    assert (description.qos_profile.reliability, description.qos_profile.durability) == (
+        ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def test_in_a_burst_of_estop_and_reset_calls_no_estop_is_refused_by_us_or_lost(live):

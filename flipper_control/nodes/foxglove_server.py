@@ -19,7 +19,7 @@ import time
 from rclpy.clock import Clock as NodeClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -127,7 +127,8 @@ class FoxgloveServer(Node):
         self._forwarding_lock = threading.RLock()
         self._waiting, self._waiting_lock = 0, threading.Lock()   # calls in _wait_for_answer
         self.topic_types: dict[str, str] = {}
-        self.scene_joints = None   # joint_states for the membrane, while a client watches it
+        self.joints_topic = self.resolve_topic_name('joint_states')   # the membrane's source
+        self.scene_watched = False
         self.side = polled_node(self)
         self._last_scene = 0.0
         self._skipped: set[str] = set()
@@ -224,6 +225,9 @@ class FoxgloveServer(Node):
             self._sync_forwarding(self.view.wanted_topics())
 
     def _sync_forwarding(self, wanted: set[str]) -> None:
+        self.scene_watched = bool(wanted & self.scene_topics)
+        if self.scene_watched:   # the membrane comes from the forwarded joint_states bytes
+            wanted = wanted | {self.joints_topic}
         for topic in set(self.forwarding) - wanted:
             self._unsubscribe(topic)
         for topic in (wanted & self.view.topics) - set(self.forwarding):
@@ -231,52 +235,58 @@ class FoxgloveServer(Node):
             if publishers:
                 self.forwarding[topic] = self.side.create_subscription(
                     message_class(self.topic_types[topic]), topic, lambda _: None,
-                    qos_for(publishers, QUEUE_DEPTH), raw=True)
-        self._sync_scene(bool(wanted & self.scene_topics))
-        watched = bool(set(self.forwarding) - self.view.latched_topics
-                       or self.scene_joints is not None)
-        if watched:
+                    self._viewer_qos(topic, publishers), raw=True)
+        if set(self.forwarding) - self.view.latched_topics:
             self.forwarder.resume()
         else:
             self.forwarder.pause()   # no wake-ups while no client watches
 
-    def _forward_topics(self, topics) -> None:
-        """Send what arrived on these forwarded topics, as it came, stamped on arrival."""
+    def _viewer_qos(self, topic: str, publishers) -> QoSProfile:
+        """Return the publishers' QoS, but best effort unless the topic is latched.
+
+        A reliable reader acknowledges what it gets: for a viewer, that was a reply to every
+        message a writer on the robot side had to take. A latched topic stays reliable, so
+        a late client still gets its last message.
+        """
+        qos = qos_for(publishers, QUEUE_DEPTH)
+        if topic not in self.view.latched_topics:
+            qos.reliability = ReliabilityPolicy.BEST_EFFORT
+        return qos
+
+    def _forward_topics(self, topics) -> dict[str, bytes]:
+        """Send what arrived on these forwarded topics, as it came, stamped on arrival.
+
+        Return each topic's newest bytes, of those that had any.
+        """
         sim_time = self.get_parameter('use_sim_time').value
+        newest = {}
         for topic in topics:
             subscription = self.forwarding.get(topic)
             for data, info in take_all(subscription, raw=True) if subscription else ():
                 self.view.forward(topic, data, arrival_ns(self, info, sim_time))
+                newest[topic] = data
+        return newest
 
     def _forward(self) -> None:
         """Forward every watched topic, then the membrane from the newest joints (the lane)."""
         with self._forwarding_lock:
-            self._forward_topics(list(self.forwarding))
-            taken = take_all(self.scene_joints) if self.scene_joints is not None else ()
-        if taken:
-            self._on_joints(taken[-1][0])   # the newest pose is the scene
+            newest = self._forward_topics(list(self.forwarding))
+            scene_watched = self.scene_watched
+        joints = newest.get(self.joints_topic)
+        now = time.monotonic()
+        if scene_watched and joints and now - self._last_scene >= 1.0 / self.params.scene_rate_hz:
+            self._last_scene = now
+            self._log_membrane(deserialize_message(joints, JointState))
 
     def _unsubscribe(self, topic: str) -> None:
         subscription = self.forwarding.pop(topic, None)
         if subscription is not None:
             self.side.destroy_subscription(subscription)
 
-    def _sync_scene(self, watched: bool) -> None:
-        if watched and self.scene_joints is None:
-            self.scene_joints = self.side.create_subscription(
-                JointState, 'joint_states', lambda _: None, QUEUE_DEPTH)
-        elif not watched and self.scene_joints is not None:
-            self.side.destroy_subscription(self.scene_joints)
-            self.scene_joints = None
-
-    def _on_joints(self, message: JointState) -> None:
-        now = time.monotonic()
-        if now - self._last_scene < 1.0 / self.params.scene_rate_hz:
-            return
-        positions = joint_positions(message)
-        self._last_scene = now
+    def _log_membrane(self, joints: JointState) -> None:
         stamp = self.get_clock().now().nanoseconds
-        self.view.membrane.log(self.scene.membrane(positions, stamp), log_time=stamp)
+        self.view.membrane.log(self.scene.membrane(joint_positions(joints), stamp),
+                               log_time=stamp)
 
     # Foxglove -> graph (called on the SDK's threads).
     def _on_client_message(self, topic: str, type_name: str, data: bytes) -> None:
