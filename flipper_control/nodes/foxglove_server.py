@@ -11,10 +11,10 @@ a client sends is refused.
 """
 
 from dataclasses import dataclass
+import math
 from pathlib import Path
 import sys
 import threading
-import time
 
 from rclpy.clock import Clock as NodeClock
 from rclpy.clock import ClockType
@@ -130,7 +130,11 @@ class FoxgloveServer(Node):
         self.joints_topic = self.resolve_topic_name('joint_states')   # the membrane's source
         self.scene_watched = False
         self.side = polled_node(self)
-        self._last_scene = 0.0
+        # The membrane on every n-th forward: where the forward period divides the scene's,
+        # a clock test fails on the forwards' jitter half the time (20 Hz became 13).
+        self._scene_every = max(1, math.ceil(1.0 / (params.scene_rate_hz
+                                                    * params.forward_period_s) - 1e-9))
+        self._forwards_since_scene = self._scene_every
         self._skipped: set[str] = set()
         self._wake = self.create_guard_condition(self._sync_subscriptions)
         prefix = self.resolve_topic_name(SCENE_TOPIC)
@@ -272,10 +276,10 @@ class FoxgloveServer(Node):
         with self._forwarding_lock:
             newest = self._forward_topics(list(self.forwarding))
             scene_watched = self.scene_watched
+        self._forwards_since_scene += 1
         joints = newest.get(self.joints_topic)
-        now = time.monotonic()
-        if scene_watched and joints and now - self._last_scene >= 1.0 / self.params.scene_rate_hz:
-            self._last_scene = now
+        if scene_watched and joints and self._forwards_since_scene >= self._scene_every:
+            self._forwards_since_scene = 0
             self._log_membrane(deserialize_message(joints, JointState))
 
     def _unsubscribe(self, topic: str) -> None:

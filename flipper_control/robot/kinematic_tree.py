@@ -114,6 +114,14 @@ class KinematicTree:
         self._origins = Rotation.from_euler('xyz', [j.rpy for j in self.joints])
         self._offsets = np.array([j.xyz for j in self.joints])
         self._axes = np.array([j.axis for j in self.joints])
+        self._links = (self.root, *(j.child for j in self.joints))   # link k + 1 = joint k's child
+        self._origin_matrices = self._origins.as_matrix()
+        self._local = np.tile(np.eye(4), (len(self.joints), 1, 1))   # parent -> child, 4x4
+        self._local[:, :3, 3] = self._offsets
+        # Rodrigues: rotation(axis, angle) = I + sin(angle) K + (1 - cos(angle)) K^2.
+        self._cross = np.cross(self._axes[:, None, :], -np.eye(3)[None, :, :])   # K per joint
+        self._cross_squared = self._cross @ self._cross
+        self._levels = self._depth_levels()
 
     def joint_angles(self, positions: Mapping[str, float]) -> NDArray:
         """Each joint's angle (rad): its own, its leader's x multiplier + offset, 0 if fixed."""
@@ -147,17 +155,33 @@ class KinematicTree:
         return [t for t, j in zip(self.transforms(positions), self.joints)
                 if j.kind != 'fixed' and (j.mimic[0] if j.mimic else j.name) in positions]
 
+    def _depth_levels(self) -> list[tuple[NDArray, NDArray]]:
+        """Joint indices by depth, each with its parent link's index (0 = the root)."""
+        link_index = {link: index for index, link in enumerate(self._links)}
+        depth = {self.root: 0}
+        for joint in self.joints:   # in tree order: a parent's depth is known first
+            depth[joint.child] = depth[joint.parent] + 1
+        levels = []
+        for level in range(1, max(depth.values(), default=0) + 1):
+            joints = [i for i, j in enumerate(self.joints) if depth[j.child] == level]
+            levels.append((np.array(joints),
+                           np.array([link_index[self.joints[i].parent] for i in joints])))
+        return levels
+
     def link_poses(self, positions: Mapping[str, float]) -> dict[str, tuple[NDArray, NDArray]]:
         """Every link's position (m) and rotation matrix (3x3) in the root frame.
 
-        Matrices, not scipy Rotations: a Rotation per link cost ten times the chain itself
-        (foxglove_server builds the membrane from this at scene_rate_hz).
+        Homogeneous matrices, one vectorised product per depth of the tree: per link, scipy
+        and numpy's call overheads cost more than the chain's arithmetic (foxglove_server
+        builds the membrane from this at scene_rate_hz).
         """
-        transforms = self.transforms(positions)
-        local = Rotation.from_quat([t.rotation for t in transforms]).as_matrix()
-        poses = {self.root: (np.zeros(3), np.eye(3))}
-        for transform, matrix in zip(transforms, local):
-            position, rotation = poses[transform.parent]
-            poses[transform.child] = (position + rotation @ transform.translation,
-                                      rotation @ matrix)
-        return poses
+        angles = self.joint_angles(positions)[:, None, None]
+        local = self._local.copy()
+        turns = (np.eye(3) + np.sin(angles) * self._cross
+                 + (1.0 - np.cos(angles)) * self._cross_squared)
+        local[:, :3, :3] = self._origin_matrices @ turns
+        poses = np.empty((len(self._links), 4, 4))
+        poses[0] = np.eye(4)
+        for joints, parents in self._levels:
+            poses[joints + 1] = poses[parents] @ local[joints]
+        return {link: (poses[k, :3, 3], poses[k, :3, :3]) for k, link in enumerate(self._links)}

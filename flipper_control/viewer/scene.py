@@ -34,6 +34,7 @@ from flipper_control.robot.description import (
 from flipper_control.robot.kinematic_tree import KinematicTree
 
 MEMBRANE_COLOR = Color(r=0.2, g=0.6, b=0.9, a=0.5)
+PIVOT = Point3(x=0.0, y=0.0, z=0.0)   # each sub-flipper's triangle starts at the toes' pivot
 # Under the robot's namespace: <ns>/flipper/transforms (FrameTransforms) and .../membrane.
 SCENE_TOPIC = 'flipper'
 
@@ -79,11 +80,11 @@ class RobotScene:
         for side in SIDES:
             pivot_position, pivot_rotation = poses[flipper_frame(side)]
             # Into the flipper's frame: the inverse of a rotation matrix is its transpose.
-            tips = (np.array([poses[toe_tip_frame(side, toe)][0] for toe in TOES])
-                    - pivot_position) @ pivot_rotation
-            points = []
-            for near, far in zip(tips, tips[1:]):
-                points += [Point3(x=0.0, y=0.0, z=0.0), _point(near), _point(far)]
+            tips = ((np.array([poses[toe_tip_frame(side, toe)][0] for toe in TOES])
+                     - pivot_position) @ pivot_rotation).tolist()
+            corners = [Point3(x=x, y=y, z=z) for x, y, z in tips]
+            points = [point for near, far in zip(corners, corners[1:])
+                      for point in (PIVOT, near, far)]
             entities.append(SceneEntity(
                 timestamp=timestamp(stamp_ns), frame_id=self.frame_id(flipper_frame(side)),
                 id=f'{side}_membrane', frame_locked=True,
@@ -95,8 +96,3 @@ def joint_positions(joint_state) -> dict[str, float]:
     """Name -> angle (rad) of a sensor_msgs/JointState; NaN (no pulses) left out."""
     return {name: value for name, value in zip(joint_state.name, joint_state.position)
             if math.isfinite(value)}
-
-
-def _point(vector) -> Point3:
-    x, y, z = (float(v) for v in vector)
-    return Point3(x=x, y=y, z=z)
