@@ -1,12 +1,13 @@
 """foxglove_server at 50 Hz: its CPU, and the latency it adds over a direct ROS subscriber.
 
 Run: source scripts/env.sh && python bench/foxglove_bench.py [--seconds 20] [--rate 50]
+     [--forward-periods 0.02,0.05]
 This process publishes joint_states and flipper/estimate at --rate with the wall clock in
-their header stamps. foxglove_server forwards them (raw CDR) and computes the toe
-transforms; Foxglove's own client (test/foxglove_client, Node.js) decodes them. A plain ROS
+their header stamps. foxglove_server forwards them (raw CDR) and builds the membrane from
+the joints; Foxglove's own client (test/foxglove_client, Node.js) decodes them. A plain ROS
 subscriber in its own process is the baseline: latency = receive wall time - stamp, for
 both in the same run. CPU of foxglove_server (user + system, % of one core) with no client
-and with the client subscribed.
+and with the client subscribed; a server per forward_period_s in turn.
 """
 
 import argparse
@@ -20,7 +21,6 @@ import time
 
 import numpy as np
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
 from foxglove_peer import FoxgloveClient  # noqa: E402
@@ -83,24 +83,17 @@ def summary(name: str, values: list[float]) -> str:
             f'p99 {np.percentile(data, 99):6.2f} ms')
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('--seconds', type=float, default=20.0)
-    parser.add_argument('--rate', type=float, default=50.0)
-    args = parser.parse_args()
-    os.environ.setdefault('ROS_DOMAIN_ID', '79')
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    folder = Path(tempfile.mkdtemp(prefix='flipper_foxglove_'))
-    address = folder / 'address'
+def measure(period_s: float, folder: Path, args) -> dict:
+    """One server at this forward period: its CPU idle and watched, the latencies."""
+    address = folder / f'address_{period_s:g}'
     server = subprocess.Popen([sys.executable, '-m', 'flipper_control.nodes.foxglove_server',
-                               '--ros-args', '-p', 'port:=0', '-p', f'address_file:={address}'],
+                               '--ros-args', '-p', 'port:=0', '-p', f'address_file:={address}',
+                               '-p', f'forward_period_s:={period_s}'],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     baseline = subprocess.Popen([sys.executable, '-c', BASELINE], stdout=subprocess.PIPE,
                                 text=True)
     rclpy.init()
     node = rclpy.create_node('foxglove_bench')
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
     stop = threading.Event()
     publisher = threading.Thread(target=publish, args=(node, stop, args.rate), daemon=True)
     client = None
@@ -115,33 +108,50 @@ def main() -> None:
                         30.0, 'the channels')
         for topic in ('/joint_states', '/flipper/estimate'):
             client.send('subscribe', topic=topic)
-        client.send('subscribe', topic='/flipper/transforms', raw=True)
-        client.wait_for(lambda: client.of('raw', '/flipper/transforms'), 30.0, 'transforms')
+        client.send('subscribe', topic='/flipper/membrane', raw=True)
+        client.wait_for(lambda: client.of('raw', '/flipper/membrane'), 30.0, 'the membrane')
         first = len(client.events)
         watched = window(server.pid, args.seconds)
         events = client.events[first:]
-        stop.set()
     finally:
         stop.set()
+        publisher.join(5.0)
         if client is not None:
             client.close()
         server.terminate()
         baseline.terminate()
+        server.wait(10)
         node.destroy_node()
         rclpy.try_shutdown()
     direct = [float(line) for line in baseline.communicate(timeout=10)[0].split()[-2000:]]
     forwarded = [e['recvMs'] - (e['value']['header']['stamp']['sec'] * 1e3
                                 + e['value']['header']['stamp']['nanosec'] * 1e-6)
                  for e in events if e['event'] == 'message' and e['topic'] == '/joint_states']
-    transforms = sum(1 for e in events if e['event'] == 'raw')
-    print(f'foxglove_server at {args.rate:g} Hz (joint_states + flipper/estimate), '
-          f'{args.seconds:g} s windows')
-    print(f'  CPU, no client:                  {idle:6.1f} % of one core')
-    print(f'  CPU, one client (2 topics + transforms): {watched:6.1f} % of one core '
-          f'({transforms / args.seconds:.1f} transform updates/s)')
-    print('  ' + summary('latency, direct ROS subscriber', direct))
-    print('  ' + summary('latency, through foxglove_server', forwarded))
-    print(f'  added latency (median): {np.median(forwarded) - np.median(direct):.2f} ms')
+    return {'idle': idle, 'watched': watched, 'direct': direct, 'forwarded': forwarded,
+            'membranes': sum(1 for e in events if e['event'] == 'raw') / args.seconds}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--seconds', type=float, default=20.0)
+    parser.add_argument('--rate', type=float, default=50.0)
+    parser.add_argument('--forward-periods', default='0.05', metavar='S,S',
+                        help="foxglove_server's forward_period_s values, one server each")
+    args = parser.parse_args()
+    os.environ.setdefault('ROS_DOMAIN_ID', '79')
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    folder = Path(tempfile.mkdtemp(prefix='flipper_foxglove_'))
+    for period_s in (float(text) for text in args.forward_periods.split(',')):
+        result = measure(period_s, folder, args)
+        print(f'foxglove_server at {args.rate:g} Hz (joint_states + flipper/estimate), '
+              f'{args.seconds:g} s windows, forward_period_s {period_s:g}')
+        print(f'  CPU, no client:                  {result["idle"]:6.1f} % of one core')
+        print(f'  CPU, one client (2 topics + membrane): {result["watched"]:6.1f} % of one core '
+              f'({result["membranes"]:.1f} membrane updates/s)')
+        print('  ' + summary('latency, direct ROS subscriber', result['direct']))
+        print('  ' + summary('latency, through foxglove_server', result['forwarded']))
+        print('  added latency (median): '
+              f'{np.median(result["forwarded"]) - np.median(result["direct"]):.2f} ms')
 
 
 if __name__ == '__main__':

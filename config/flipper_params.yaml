@@ -51,3 +51,4 @@
     client_publish_topics: [cmd_vel, estop_request]
     services: [estop, reset_estop, flipper/start, flipper/stop]
     scene_rate_hz: 20.0             # transforms and membrane updates per second, at most
+    forward_period_s: 0.05          # forward what arrived every 50 ms (20 Hz, as /tf); 0.02 for less latency

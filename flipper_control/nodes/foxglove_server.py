@@ -105,9 +105,10 @@ class FoxgloveServer(Node):
         self.declare_parameter('scene_rate_hz', 20.0, describe(
             'most transforms and membrane updates per second (from joint_states)', True,
             float_range=(1.0, 100.0)))
-        self.declare_parameter('forward_period_s', 0.02, describe(
+        self.declare_parameter('forward_period_s', 0.05, describe(
             'how often to forward what arrived (one wake-up for every topic; the added '
-            'latency is at most this)', True, float_range=(0.001, 0.5)))
+            'latency is at most this; 0.05 s is 20 Hz, the rate of /tf and the membrane)',
+            True, float_range=(0.001, 0.5)))
         self.declare_parameter('address_file', '', describe(
             'write the ws:// address and the Foxglove app link here once serving', True))
         self.params = params = read_parameters(self, FoxgloveParameters)
