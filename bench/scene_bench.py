@@ -1,11 +1,15 @@
 """foxglove_server's membrane scene: KinematicTree.link_poses and RobotScene.membrane.
 
+The membrane is timed for poses whose spread moved (computed again) and whose swing alone
+moved (its triangles kept).
+
 Run: source scripts/env.sh && python bench/scene_bench.py [--repeats 2000] [--baseline REF]
 Prints median and p99 per call; with --baseline, the same calls on a git ref's code
 (checked out into a temporary worktree) in the same run, and the ratio.
 """
 
 import argparse
+import itertools
 import json
 import os
 from pathlib import Path
@@ -29,8 +33,12 @@ def measure(repeats: int) -> dict[str, list[float]]:
     from flipper_control.viewer.scene import RobotScene
 
     scene = RobotScene(urdf_file().read_text())
+    # Each membrane call alternates two poses: its spreads differ, or only its swings.
+    spread_moved = itertools.cycle([POSITIONS, {**POSITIONS, 'left_spread_servo': 0.8}])
+    swing_moved = itertools.cycle([POSITIONS, {**POSITIONS, 'left_swing': 0.3}])
     calls = {'link_poses': lambda: scene.tree.link_poses(POSITIONS),
-             'membrane': lambda: scene.membrane(POSITIONS, 1)}
+             'membrane, spread moved': lambda: scene.membrane(next(spread_moved), 1),
+             'membrane, swing moved': lambda: scene.membrane(next(swing_moved), 1)}
     figures = {}
     for name, call in calls.items():
         call()
@@ -62,10 +70,10 @@ def main() -> None:
                  str(args.repeats)], cwd=tree, capture_output=True, text=True, check=True,
                 env={**os.environ, 'PYTHONPATH': path}).stdout
             theirs = json.loads(output)
-    print(f'{"call":>12} {"median ms":>10} {"p99 ms":>8}' + (
+    print(f'{"call":>22} {"median ms":>10} {"p99 ms":>8}' + (
         f' {"baseline median":>16} {"ratio":>6}' if theirs else ''))
     for name, (median, p99) in ours.items():
-        line = f'{name:>12} {median:>10.3f} {p99:>8.3f}'
+        line = f'{name:>22} {median:>10.3f} {p99:>8.3f}'
         if theirs:
             line += f' {theirs[name][0]:>16.3f} {median / theirs[name][0]:>6.2f}'
         print(line)

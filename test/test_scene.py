@@ -76,3 +76,23 @@ def test_the_membrane_is_pivot_tip_next_tip_in_each_flippers_frame():
         assert np.allclose(points[:, 1], tips[:-1], atol=1e-12)
         assert np.allclose(points[:, 2], tips[1:], atol=1e-12)
         assert 0.0 < triangles.color.a < 1.0   # the bones show through
+
+
+def _points(update) -> list[list[tuple]]:
+    return [[(p.x, p.y, p.z) for p in entity.triangles[0].points] for entity in update.entities]
+
+
+def test_the_kept_membrane_is_what_a_fresh_scene_draws_as_spread_and_swing_move():
+    """The triangles are kept while only joints above the flipper frames (the swing) move."""
+    urdf = urdf_file().read_text()
+    scene = RobotScene(urdf)
+    start = _random_positions(11)
+    poses = [start, {**start, 'left_swing': 0.3}, {**start, 'right_spread_servo': 0.2},
+             {**start, 'right_spread_servo': 0.2, 'right_swing': -0.4}, start]
+    for index, positions in enumerate(poses):
+        kept = _decoded(scene.membrane(positions, index))
+        fresh = _decoded(RobotScene(urdf).membrane(positions, index))
+        assert np.allclose(_points(kept), _points(fresh), atol=1e-12), index   # rounding
+        assert kept.entities[0].timestamp.nanos == index   # the stamp is each call's own
+    assert not any(TREE.joints[i].name.endswith('_swing')
+                   for i in TREE.joints_below([flipper_frame(side) for side in SIDES]))

@@ -155,6 +155,15 @@ class KinematicTree:
         return [t for t, j in zip(self.transforms(positions), self.joints)
                 if j.kind != 'fixed' and (j.mimic[0] if j.mimic else j.name) in positions]
 
+    def joints_below(self, frames: list[str]) -> NDArray:
+        """Return the indices of the joints whose child link is below one of these links."""
+        below, indices = set(frames), []
+        for index, joint in enumerate(self.joints):   # in tree order: parents first
+            if joint.parent in below:
+                below.add(joint.child)
+                indices.append(index)
+        return np.array(indices, dtype=int)
+
     def _depth_levels(self) -> list[tuple[NDArray, NDArray]]:
         """Joint indices by depth, each with its parent link's index (0 = the root)."""
         link_index = {link: index for index, link in enumerate(self._links)}

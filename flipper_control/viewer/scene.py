@@ -58,6 +58,10 @@ class RobotScene:
     def __init__(self, urdf_text: str, frame_id=lambda frame: frame) -> None:
         self.tree = KinematicTree(urdf_text)
         self.frame_id = frame_id
+        # In its flipper's frame a membrane moves only with the joints below that frame.
+        self._membrane_joints = self.tree.joints_below([flipper_frame(s) for s in SIDES])
+        self._membrane_angles: tuple[float, ...] | None = None
+        self._membrane_triangles: list[TriangleListPrimitive] = []
 
     def transforms(self, positions: Mapping[str, float], stamp_ns: int) -> FrameTransforms:
         """One transform per URDF joint, parent -> child."""
@@ -74,22 +78,34 @@ class RobotScene:
             timestamp(stamp_ns))])
 
     def membrane(self, positions: Mapping[str, float], stamp_ns: int) -> SceneUpdate:
-        """Per flipper, the four sub-flippers as triangles (pivot, tip, next tip)."""
+        """Per flipper, the four sub-flippers as triangles (pivot, tip, next tip).
+
+        The triangles are computed again only when a joint below a flipper frame moved: in
+        a stroke the spread holds for most joint_states while the swing turns.
+        """
+        angles = tuple(self.tree.joint_angles(positions)[self._membrane_joints].tolist())
+        if angles != self._membrane_angles:
+            self._membrane_triangles = self._triangles(positions)
+            self._membrane_angles = angles
+        stamp = timestamp(stamp_ns)
+        return SceneUpdate(entities=[SceneEntity(
+            timestamp=stamp, frame_id=self.frame_id(flipper_frame(side)),
+            id=f'{side}_membrane', frame_locked=True, triangles=[triangles])
+            for side, triangles in zip(SIDES, self._membrane_triangles)])
+
+    def _triangles(self, positions: Mapping[str, float]) -> list[TriangleListPrimitive]:
         poses = self.tree.link_poses(positions)
-        entities = []
+        triangles = []
         for side in SIDES:
             pivot_position, pivot_rotation = poses[flipper_frame(side)]
             # Into the flipper's frame: the inverse of a rotation matrix is its transpose.
             tips = ((np.array([poses[toe_tip_frame(side, toe)][0] for toe in TOES])
                      - pivot_position) @ pivot_rotation).tolist()
             corners = [Point3(x=x, y=y, z=z) for x, y, z in tips]
-            points = [point for near, far in zip(corners, corners[1:])
-                      for point in (PIVOT, near, far)]
-            entities.append(SceneEntity(
-                timestamp=timestamp(stamp_ns), frame_id=self.frame_id(flipper_frame(side)),
-                id=f'{side}_membrane', frame_locked=True,
-                triangles=[TriangleListPrimitive(points=points, color=MEMBRANE_COLOR)]))
-        return SceneUpdate(entities=entities)
+            triangles.append(TriangleListPrimitive(
+                points=[point for near, far in zip(corners, corners[1:])
+                        for point in (PIVOT, near, far)], color=MEMBRANE_COLOR))
+        return triangles
 
 
 def joint_positions(joint_state) -> dict[str, float]:
