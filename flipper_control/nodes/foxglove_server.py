@@ -68,6 +68,9 @@ TRIGGER_SERVICES = ('estop', 'reset_estop', 'flipper/start', 'flipper/stop')
 SERVICE_TIMEOUT_S = 5.0
 MAX_WAITING_CALLS = 16   # below the Foxglove SDK's 32 calls in handlers per client
 QUEUE_DEPTH = 10
+# What a forwarded topic's reader keeps between two forwards: the estimator's 0.1 s bursts
+# (7 estimates) twice over, and a forward late by 0.5 s at 100 Hz.
+FORWARD_DEPTH = 50
 
 
 @dataclass(frozen=True)
@@ -253,7 +256,7 @@ class FoxgloveServer(Node):
         message a writer on the robot side had to take. A latched topic stays reliable, so
         a late client still gets its last message.
         """
-        qos = qos_for(publishers, QUEUE_DEPTH)
+        qos = qos_for(publishers, FORWARD_DEPTH)
         if topic not in self.view.latched_topics:
             qos.reliability = ReliabilityPolicy.BEST_EFFORT
         return qos
