@@ -53,9 +53,14 @@ def descendants(pid: int) -> dict[str, int]:
     return found
 
 
+def cpu_seconds(stat: Path) -> float:
+    """User + system CPU seconds in a /proc stat file (a process's or a thread's)."""
+    fields = stat.read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / TICK
+
+
 def sample(pid: int) -> tuple[float, int, int]:
     """(CPU seconds, voluntary context switches of all threads, RSS kB) of a process."""
-    stat = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
     switches = 0
     for task in Path(f'/proc/{pid}/task').iterdir():
         for line in (task / 'status').read_text().splitlines():
@@ -63,7 +68,7 @@ def sample(pid: int) -> tuple[float, int, int]:
                 switches += int(line.split()[1])
     rss = next(int(line.split()[1]) for line in Path(f'/proc/{pid}/status').read_text()
                .splitlines() if line.startswith('VmRSS'))
-    return (int(stat[11]) + int(stat[12])) / TICK, switches, rss
+    return cpu_seconds(Path(f'/proc/{pid}/stat')), switches, rss
 
 
 def thread_seconds(pid: int) -> dict[str, float]:
@@ -72,8 +77,7 @@ def thread_seconds(pid: int) -> dict[str, float]:
     for task in Path(f'/proc/{pid}/task').iterdir():
         with contextlib.suppress(OSError):   # a thread that ended
             name = (task / 'comm').read_text().strip()
-            stat = (task / 'stat').read_text().rsplit(')', 1)[1].split()
-            seconds[name] = seconds.get(name, 0.0) + (int(stat[11]) + int(stat[12])) / TICK
+            seconds[name] = seconds.get(name, 0.0) + cpu_seconds(task / 'stat')
     return seconds
 
 

@@ -8,7 +8,6 @@ stalled child reported and the set stopped, children that die with it (docs/oper
 """
 
 import argparse
-from collections.abc import Callable
 from dataclasses import dataclass
 import math
 import os
@@ -358,24 +357,24 @@ def main(argv: list[str] | None = None) -> int:
     run_dir = Path(args.runs_dir) / time.strftime(f'run-{robot}{"-" * bool(robot)}%Y%m%d-%H%M%S')
     supervisor = Supervisor(children(args, run_dir), run_dir / 'logs')
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    outcome = {'code': 1}
+    code = 1
     try:
         supervisor.watch = LivenessWatch([n for c in supervisor.members for n in c.nodes],
                                          args.namespace,
                                          args.stall_timeout)
-        outcome['code'] = _run(args, run_dir, supervisor)
-        return outcome['code']
+        code = _run(args, run_dir, supervisor)
+        return code
     finally:
-        close_ros(supervisor.watch, lambda: outcome['code'])
+        close_ros(supervisor.watch, code)
 
 
-def close_ros(watch: LivenessWatch | None, exit_code: Callable[[], int]) -> None:
+def close_ros(watch: LivenessWatch | None, exit_code: int) -> None:
     """Close the liveness watch and rclpy, bounded as a node's teardown is.
 
     Once every child has stopped: Fast DDS once hung here for good, in a publisher's
     destructor (`ResourceEvent::unregister_timer`), with bringup deaf to SIGINT and SIGTERM.
     """
-    cancel = exit_when_overdue(TEARDOWN_BOUND_S, exit_code, 'after every node stopped')
+    cancel = exit_when_overdue(TEARDOWN_BOUND_S, lambda: exit_code, 'after every node stopped')
     if watch is not None:
         watch.close()
     rclpy.try_shutdown()

@@ -24,5 +24,5 @@ if __name__ == '__main__':
     watch = LivenessWatch(['estimator'])
     Node.destroy_node = never_returns   # rclpy's, as the hang was under it
     print('closing', flush=True)
-    close_ros(watch, lambda: 0)
+    close_ros(watch, 0)
     sys.exit(3)   # not reached: the bound exits with the given code
